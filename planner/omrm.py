@@ -461,9 +461,7 @@ def reconfigure(
     cone = None
     if opts.cone_axis is not None:
         cone = (np.asarray(opts.cone_axis), math.cos(float(opts.cone_angle_rad)))  # type: ignore[arg-type]
-    screen = Screener(
-        robot, np.ascontiguousarray(cands.q, dtype=np.float64), q_cur, ob, d_s, opts.batch, cone
-    )
+    screen = Screener(robot, cands.index, cands.joints, q_cur, ob, d_s, opts.batch, cone)
     T["rmse"] = (perf() - t) * 1e3
 
     trans_safety = d_s

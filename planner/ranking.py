@@ -49,19 +49,22 @@ def _window_inside(q_cur, lower, upper, m):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
-def _rmse_one(cand, c, q_cur, inside, lower, upper):  # type: ignore[no-untyped-def]
-    m = cand.shape[1]
-    s = 0.0
-    for j in range(m):
-        if inside[j]:
-            # nearest turn by rint (stays in floating point, unlike int(), so it vectorises);
-            # at an exact half turn it may pick the other turn than _nearest, but d * d is equal
-            d = cand[c, j] - q_cur[j]
-            d -= TWO_PI * np.rint(d * (1.0 / TWO_PI))
-        else:
-            d = _nearest(cand[c, j], q_cur[j], lower[j], upper[j]) - q_cur[j]
-        s += d * d
-    r = math.sqrt(s / q_cur.shape[0])
+def _delta(v, ref, inside, lo, hi):  # type: ignore[no-untyped-def]
+    """Change ref -> the 2 pi-equivalent of v used by the RMSE (NaN when none is in [lo, hi]).
+
+    ``inside``: the window [ref - pi, ref + pi] lies in [lo, hi], so the nearest turn (by
+    rint, which stays in floating point and vectorises) is always allowed; at an exact half
+    turn it may pick the other turn than :func:`_nearest`, but d * d is equal.
+    """
+    if inside:
+        d = v - ref
+        return d - TWO_PI * np.rint(d * (1.0 / TWO_PI))
+    return _nearest(v, ref, lo, hi) - ref
+
+
+@njit(cache=True, inline="always")
+def _finish(s, n):  # type: ignore[no-untyped-def]
+    r = math.sqrt(s / n)
     return math.inf if r != r else r
 
 
@@ -71,25 +74,22 @@ def _rmse_kernel(cand, q_cur, lower, upper):  # type: ignore[no-untyped-def]
 
     Joints beyond the candidates' columns are kept from q_cur (zero change). A joint whose
     whole window [q_cur - pi, q_cur + pi] lies inside its limits needs no limit handling
-    (the usual case with the +-2 pi limits of UR arms); when every joint's does, a loop
-    without branches does the whole pass (same values as the general one).
+    (the usual case with the +-2 pi limits of UR arms).
+
+    The order of the sum is fixed (the squared changes of columns 1..m-1 in turn, then that
+    of column 0 added) so that :func:`_rmse_compact_kernel` gives the same keys bit for bit.
     """
     C, m = cand.shape
+    n = q_cur.shape[0]
     inside = _window_inside(q_cur, lower, upper, m)
     rmse = np.empty(C)
-    if inside.all():
-        n = q_cur.shape[0]
-        for c in range(C):
-            s = 0.0
-            for j in range(m):
-                d = cand[c, j] - q_cur[j]
-                d -= TWO_PI * np.rint(d * (1.0 / TWO_PI))
-                s += d * d
-            r = math.sqrt(s / n)
-            rmse[c] = math.inf if r != r else r
-        return rmse
     for c in range(C):
-        rmse[c] = _rmse_one(cand, c, q_cur, inside, lower, upper)
+        s = 0.0
+        for j in range(1, m):
+            d = _delta(cand[c, j], q_cur[j], inside[j], lower[j], upper[j])
+            s += d * d
+        d = _delta(cand[c, 0], q_cur[0], inside[0], lower[0], upper[0])
+        rmse[c] = _finish(s + d * d, n)
     return rmse
 
 
@@ -165,16 +165,108 @@ def _rmse_top_kernel(cand, q_cur, lower, upper, B):  # type: ignore[no-untyped-d
 
     Two passes: the RMSE loop alone vectorises; a heap inside it does not.
     """
-    C = cand.shape[0]
     rmse = _rmse_kernel(cand, q_cur, lower, upper)
+    return rmse, _top(rmse, B)
+
+
+@njit(cache=True, inline="always")
+def _top(key, B):  # type: ignore[no-untyped-def]
+    """The first B indices of the order (key, index) over the finite keys, sorted.
+
+    A bounded max-heap; once it is full, a key enters only when it is strictly below the
+    heap's largest (a later index with an equal key comes after it), so the scan compares
+    each key with one number kept in a register.
+    """
+    C = key.shape[0]
     hk = np.empty(B)
     hi = np.empty(B, dtype=np.int64)
     size = 0
+    c = 0
+    while c < C and size < B:
+        if key[c] != math.inf:
+            size = _heap_offer(hk, hi, size, B, key[c], c)
+        c += 1
+    worst = hk[0] if size == B else math.inf
+    while c < C:
+        if key[c] < worst:
+            _sift_down(hk, hi, size, key[c], c)
+            worst = hk[0]
+        c += 1
+    return _heap_drain(hk, hi, size)
+
+
+@njit(cache=True, inline="always")
+def _theta1(phi, psi_k):  # type: ignore[no-untyped-def]
+    """theta1 = phi - psi wrapped to [-pi, pi), as :attr:`planner.database.Candidates.q` has it."""
+    t = phi - psi_k  # in (-2 pi, 2 pi)
+    t += TWO_PI if t < -math.pi else 0.0
+    t -= TWO_PI if t >= math.pi else 0.0
+    return t
+
+
+@njit(cache=True, inline="always")
+def _decode(idx, words, psi, grid, phi, i, out):  # type: ignore[no-untyped-def]
+    """Joints 1..5 of compact candidate i into out[:5]: theta1 from the azimuth, the rest grid values."""
+    k = idx[i]
+    w = words[k]
+    out[0] = _theta1(phi, psi[k])
+    out[1] = grid[w & 255]
+    out[2] = grid[(w >> 8) & 255]
+    out[3] = grid[(w >> 16) & 255]
+    out[4] = grid[w >> 24]
+
+
+@njit(cache=True)
+def _rmse_compact_kernel(idx, words, psi, grid, phi, q_cur, lower, upper):  # type: ignore[no-untyped-def]
+    """:func:`_rmse_kernel` of the compact candidates, bit for bit, without their (C, 5) angles.
+
+    Joints 2..5 take grid values only, so their squared changes are four tables of
+    len(grid) entries, made by the same arithmetic (:func:`_delta`). A first pass gathers
+    each candidate's four table entries (summed in :func:`_rmse_kernel`'s order) and its
+    azimuth; a second, over contiguous arrays, adds theta1's term and takes the root.
+    """
+    C = idx.shape[0]
+    m = 5
+    n = q_cur.shape[0]
+    inside = _window_inside(q_cur, lower, upper, m)
+    G = grid.shape[0]
+    table = np.full((m - 1, 256), math.nan)
+    for j in range(1, m):
+        for g in range(G):
+            d = _delta(grid[g], q_cur[j], inside[j], lower[j], upper[j])
+            table[j - 1, g] = d * d
+    t1, t2, t3, t4 = table[0], table[1], table[2], table[3]
+    rest = np.empty(C)
+    az = np.empty(C)
     for c in range(C):
-        k = rmse[c]
-        if k != math.inf and (size < B or _before(k, c, hk[0], hi[0])):
-            size = _heap_offer(hk, hi, size, B, k, c)
-    return rmse, _heap_drain(hk, hi, size)
+        k = idx[c]
+        w = words[k]
+        s = 0.0
+        s += t1[w & 255]
+        s += t2[(w >> 8) & 255]
+        s += t3[(w >> 16) & 255]
+        s += t4[w >> 24]
+        rest[c] = s
+        az[c] = psi[k]
+    rmse = np.empty(C)
+    q0 = q_cur[0]
+    if inside[0]:
+        for c in range(C):
+            d = _theta1(phi, az[c]) - q0
+            d -= TWO_PI * np.rint(d * (1.0 / TWO_PI))
+            rmse[c] = _finish(rest[c] + d * d, n)
+    else:
+        for c in range(C):
+            d = _nearest(_theta1(phi, az[c]), q0, lower[0], upper[0]) - q0
+            rmse[c] = _finish(rest[c] + d * d, n)
+    return rmse
+
+
+@njit(cache=True)
+def _rmse_compact_top(idx, words, psi, grid, phi, q_cur, lower, upper, B):  # type: ignore[no-untyped-def]
+    """(RMSE (C,) as :func:`_rmse_compact_kernel`, the first B indices of the ranking)."""
+    rmse = _rmse_compact_kernel(idx, words, psi, grid, phi, q_cur, lower, upper)
+    return rmse, _top(rmse, B)
 
 
 @njit(cache=True)

@@ -22,6 +22,7 @@ Units: [rad], [m].
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -37,13 +38,13 @@ from planner.collision import (
     _pair_collides,
     robot_arrays,
 )
-from planner.ranking import LazyRanking, _nearest, _ranked_upto, _rmse_top_kernel
+from planner.ranking import LazyRanking, _decode, _nearest, _ranked_upto, _rmse_compact_top
 from planner.robot import RobotModel
 
 
 @njit(cache=True)
 def _screen_kernel(  # type: ignore[no-untyped-def]
-    cand, key, perm, bstart, state, limit, q_cur, lower, upper, origins, axes, cap_frame, cap_a, cap_b, tool_T,
+    idx, words, psi, grid, phi, key, perm, bstart, state, limit, q_cur, lower, upper, origins, axes, cap_frame, cap_a, cap_b, tool_T,
     cap_radius, plane_checked, plane_z, self_pairs, ob, safety, tol, hit_margin, use_cone, cone_axis, cone_cos,
     hint, q_out, undecided,
 ):  # fmt: skip
@@ -54,7 +55,8 @@ def _screen_kernel(  # type: ignore[no-untyped-def]
     ``undecided[0]`` (K, M).
     """
     n = q_cur.shape[0]
-    m = cand.shape[1]
+    m = 5
+    raw = np.empty(m)
     K = cap_frame.shape[0]
     F = np.zeros((n + 1, 4, 4))
     for r in range(4):
@@ -66,8 +68,9 @@ def _screen_kernel(  # type: ignore[no-untyped-def]
         sorted_buckets = _ranked_upto(key, perm, bstart, sorted_buckets, pos)
         i = perm[pos]
         pos += 1
+        _decode(idx, words, psi, grid, phi, i, raw)
         for j in range(m):
-            q_out[j] = _nearest(cand[i, j], q_cur[j], lower[j], upper[j])
+            q_out[j] = _nearest(raw[j], q_cur[j], lower[j], upper[j])
         for j in range(m, n):
             q_out[j] = q_cur[j]
         # Lazy FK: the frames up to the hinted capsule's, then that capsule-obstacle pair; the
@@ -114,7 +117,10 @@ class Screener:
 
     Args:
         robot: the robot model.
-        cand: (C, m) float64 [rad] the database candidates (m <= n joints).
+        index: (C,) the candidates' positions in the database (:attr:`Candidates.index`).
+        joints: what their joints 1..5 are computed from (:attr:`Candidates.joints`: the
+            database's packed grid indices and azimuths, and the target's azimuth); the
+            (C, 5) angles are never built, only those of the screened candidates.
         q_cur: (n,) float64 [rad] the current configuration.
         ob: packed obstacles; safety: d_s [m] (validated by the caller).
         first: how many candidates the first pass ranks (the rest are bucketed when needed).
@@ -128,7 +134,8 @@ class Screener:
     def __init__(
         self,
         robot: RobotModel,
-        cand: np.ndarray,
+        index: np.ndarray,
+        joints: Any,
         q_cur: np.ndarray,
         ob: ObstacleSet,
         safety: float,
@@ -137,11 +144,11 @@ class Screener:
     ) -> None:
         self.robot = robot
         self._ra = robot_arrays(robot)
-        self.cand = cand
+        self._src = (index, joints.words, joints.psi, joints.grid, float(joints.phi))
         self.q_cur = q_cur
         self.ob = ob
         self.safety = float(safety)
-        self.key, top = _rmse_top_kernel(cand, q_cur, robot.lower, robot.upper, int(first))
+        self.key, top = _rmse_compact_top(*self._src, q_cur, robot.lower, robot.upper, int(first))
         self._first = top
         self._perm = top
         ints = np.array([0, top.shape[0], 0, 1, -1, -1], dtype=np.int64)
@@ -181,7 +188,7 @@ class Screener:
         while True:
             lim = self._perm.shape[0] if limit is None else int(limit)
             i, status = _screen_kernel(
-                self.cand, self.key, self._perm, self._bstart, self._state, lim, self.q_cur, robot.lower,
+                *self._src, self.key, self._perm, self._bstart, self._state, lim, self.q_cur, robot.lower,
                 robot.upper, ra.origins, ra.axes, ra.cap_frame, ra.cap_a, ra.cap_b, ra.last_T_tool, ra.radius,
                 ra.plane_checked, float(robot.mounting_plane_z), ra.self_pairs, self.ob.packed, self.safety,
                 TOL_M, HIT_MARGIN_M, self._use_cone, self._cone_axis, self._cone_cos, self._hint, self.q,

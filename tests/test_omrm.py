@@ -116,6 +116,26 @@ def test_rmse_kernel_matches_numpy(db, q_start, rng):
     np.testing.assert_allclose(rmse, np.sqrt(np.mean((Q - q_cur) ** 2, axis=1)), atol=1e-12)
 
 
+@pytest.mark.parametrize("seed", range(8))
+def test_compact_rmse_is_the_rmse_of_the_built_angles_bit_for_bit(db, q_start, seed):
+    """OMRM ranks from the database's packed indices; its keys must be exactly the literal's,
+    also for current configurations near the joint limits (where angles are not simply wrapped)."""
+    from planner.ranking import _rmse_compact_top
+
+    rng = np.random.default_rng(seed)
+    cands = db.query(X0 + rng.uniform(-0.1, 0.1, 3))
+    q_cur = (
+        np.clip(q_start + rng.uniform(-6, 6, 6), -6.2, 6.2) if seed % 2 else q_start + rng.uniform(-1, 1, 6)
+    )
+    j = cands.joints
+    key, top = _rmse_compact_top(
+        cands.index, j.words, j.psi, j.grid, j.phi, q_cur, db.robot.lower, db.robot.upper, 16
+    )
+    expected = O._rmse_kernel(np.ascontiguousarray(cands.q), q_cur, db.robot.lower, db.robot.upper)
+    assert key.tobytes() == expected.tobytes()
+    assert top.tolist() == [i for i in np.argsort(expected, kind="stable") if np.isfinite(expected[i])][:16]
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_fast_equals_literal_equals_brute_force(db, checker, q_start, seed):
     opts = O.OMRMOptions(refine=False, transition_check=False)
@@ -319,7 +339,8 @@ def test_screener_hands_out_exactly_the_candidates_layer_a_does_not_prove_collid
         Q = O._adjust_rows(cq, np.array(order), q_start, db.robot.lower, db.robot.upper)
         status, undecided = C.classify_segments(db.robot, C.segments(db.robot, Q), ob, 0.02, pairs=True)
         expected = [(r, int(order[r]), int(status[r])) for r in range(len(order)) if status[r] != C.COLLIDING]
-        s = Screener(db.robot, cq, q_start, ob, 0.02, 4, None)
+        cands = db.query(target)
+        s = Screener(db.robot, cands.index, cands.joints, q_start, ob, 0.02, 4, None)
         got = []
         while (i := s.next()) >= 0:
             got.append((s.rank, i, s.status))
