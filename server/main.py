@@ -93,7 +93,14 @@ def serve(host: str = "127.0.0.1", port: int = 8000, viewer_port: int = 8080, ro
     previous = signal.signal(signal.SIGTERM, _exit_cleanly)
     sys.setswitchinterval(settings.switch_interval_ms / 1000.0)
     try:
-        uvicorn.run(app, host=host, port=port, ws_max_size=settings.max_body_bytes, log_level="info")
+        uvicorn.run(
+            app,
+            host=host,
+            port=port,
+            ws_max_size=settings.max_body_bytes,
+            log_level="info",
+            access_log=settings.access_log,
+        )
     finally:
         signal.signal(signal.SIGTERM, previous)
 

@@ -1,7 +1,7 @@
 """Everything the service holds while it runs, created in the app's lifespan and closed after.
 
 Order of start: robot model → configuration database → hybrid planner (and its warm-up) → world → robot state →
-simulated arm → control loop → task manager → scenario replay → viewer. :func:`open_runtime`
+simulated arm → control loop → task manager → scenario replay → planning threads → viewer. :func:`open_runtime`
 stops them in reverse order, so the viewer's port is free when it returns.
 
 The database is loaded with :func:`planner.ensure_database` (settings ``db_step_deg`` and
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -56,6 +57,9 @@ class Runtime:
     tasks: TaskManager
     replay: ScenarioReplay
     viewer: Viewer | None
+    planning_pool: (
+        ThreadPoolExecutor  # settings.planning_workers threads for one-shot plans (routes/planning.py)
+    )
 
     def database_summary(self) -> dict | None:
         """The database's ``info()`` (header and sizes), or ``None`` when none is loaded."""
@@ -153,8 +157,21 @@ def open_runtime(
             controls=settings.is_loopback,
             scenarios=scenario_names(),
         )
+    pool = ThreadPoolExecutor(settings.planning_workers, thread_name_prefix="planning")
     rt = Runtime(
-        settings, robot, database, planner, world, state, operator, driver, control, tasks, replay, viewer
+        settings,
+        robot,
+        database,
+        planner,
+        world,
+        state,
+        operator,
+        driver,
+        control,
+        tasks,
+        replay,
+        viewer,
+        pool,
     )
     if viewer is not None:
         _wire_viewer(viewer, rt)
@@ -169,3 +186,4 @@ def open_runtime(
         replay.stop()
         tasks.close()
         control.stop()
+        pool.shutdown(wait=False, cancel_futures=True)  # a plan in progress ends on its own

@@ -69,6 +69,11 @@ class Settings(BaseSettings):
         description="hybrid-planner serve: the interpreter's thread switch interval (Python's default 5) [ms]; "
         "shorter lets the control loop's thread take the interpreter lock sooner from planning threads",
     )
+    access_log: bool = Field(
+        default=False,
+        description="hybrid-planner serve: log every HTTP request (uvicorn's access log); off by default: at a "
+        "few hundred requests/s the log line cost ~10 % of the event loop's time",
+    )
     max_plan_samples: int = Field(
         default=500, ge=2, le=100_000, description="POST /plan subsamples longer trajectories to this many"
     )

@@ -1,33 +1,39 @@
 """One-shot planning: A* (``/path``), OMRM (``/reconfigure``) and the batch hybrid plan (``/plan``).
 
 The planning runs in worker threads, so a slow plan never blocks the event loop (the feed and
-``/ws/state`` keep going), but at most ``settings.planning_workers`` at a time (:func:`offload`):
-the planner holds the interpreter lock, so more planning threads add no throughput, only
-contention with the control loop's thread (20 concurrent clients on 40 pool threads pushed the
-control period's p99 from 20 to ~100 ms). Requests beyond that wait in the event loop, holding
-nothing. Request obstacles apply to that request only; without them the live world is used as
-one snapshot.
+``/ws/state`` keep going), but at most ``settings.planning_workers`` at a time: the runtime's
+``planning_pool`` has that many threads (:func:`offload`). The planner holds the interpreter
+lock, so more planning threads add no throughput, only contention with the control loop's
+thread (20 concurrent clients on 40 pool threads pushed the control period's p99 from 20 to
+~100 ms). Requests beyond that wait in the pool's queue, holding nothing; one whose client
+left before its turn is dropped from the queue (the awaiting coroutine's cancellation cancels
+the queued job). The hop is ``loop.run_in_executor`` rather than ``anyio.to_thread`` with a
+capacity limiter: the same bound for about half the event loop's work per request (profiled
+under the reliability bench's load). Request obstacles apply to that request only; without
+them the live world is used as one snapshot.
 
 The handlers return their response model already serialised (:func:`_json`): FastAPI would
 otherwise validate the returned model a second time, in a second thread-pool hop (~0.2 ms of a
-~1 ms ``/reconfigure``). ``response_model`` keeps the documented schema.
+~1 ms ``/reconfigure``). ``response_model`` keeps the documented schema. They take the one
+``RuntimeDep`` and pick the planner, world and settings from it: FastAPI solves every
+dependency per request, and the four they used to take cost more than the route itself.
 """
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import Callable
 from dataclasses import replace
 from functools import partial
 
-import anyio
-import anyio.to_thread
 import numpy as np
-from fastapi import APIRouter, Request, Response
+from fastapi import APIRouter, Response
 from pydantic import BaseModel
 
 from planner import HybridPlanner, NoCollisionFreeCandidate, PlanResult, UnreachableTarget
-from server.deps import PlannerDep, SettingsDep, StateDep, WorldDep
+from server.deps import RuntimeDep
 from server.planning import check_goal, check_joint_limits, check_start, options_for, request_world
+from server.runtime import Runtime
 from server.schemas import (
     JointChange,
     PathRequest,
@@ -50,12 +56,9 @@ def _json(model: BaseModel) -> Response:
     return Response(model.model_dump_json(), media_type="application/json")
 
 
-async def offload(request: Request, fn: Callable[[], Response], workers: int) -> Response:
-    """Run ``fn`` in a worker thread, at most ``workers`` of them at once per app."""
-    limiter = getattr(request.app.state, "planning_limiter", None)
-    if limiter is None:
-        limiter = request.app.state.planning_limiter = anyio.CapacityLimiter(workers)
-    return await anyio.to_thread.run_sync(fn, limiter=limiter)
+async def offload(rt: Runtime, fn: Callable[[], Response]) -> Response:
+    """Run ``fn`` in one of the runtime's ``planning_workers`` planning threads (queued when all are busy)."""
+    return await asyncio.get_running_loop().run_in_executor(rt.planning_pool, fn)
 
 
 def _timing(values: np.ndarray) -> TimingSummary:
@@ -65,14 +68,12 @@ def _timing(values: np.ndarray) -> TimingSummary:
 
 
 @router.post("/path", response_model=PathResponse)
-async def plan_path(
-    body: PathRequest, planner: PlannerDep, world: WorldDep, settings: SettingsDep, request: Request
-) -> Response:
+async def plan_path(body: PathRequest, rt: RuntimeDep) -> Response:
     """A* tool path from ``start`` to ``goal`` around the (inflated) obstacles.
 
     422 when start or goal lies outside the grid or inside an inflated obstacle; 409 when no path exists.
     """
-    return await offload(request, partial(_path, body, planner, world), settings.planning_workers)
+    return await offload(rt, partial(_path, body, rt.planner, rt.world))
 
 
 def _path(body: PathRequest, planner: HybridPlanner, world: World) -> Response:
@@ -97,14 +98,12 @@ def _path(body: PathRequest, planner: HybridPlanner, world: World) -> Response:
 
 
 @router.post("/reconfigure", response_model=ReconfigureResponse)
-async def reconfigure(
-    body: ReconfigureRequest, planner: PlannerDep, world: WorldDep, settings: SettingsDep, request: Request
-) -> Response:
+async def reconfigure(body: ReconfigureRequest, rt: RuntimeDep) -> Response:
     """OMRM: the free database configuration reaching ``position`` nearest to ``q`` (RMSE ranking).
 
     422 when no stored configuration reaches the position; 409 with the reason when none is free.
     """
-    return await offload(request, partial(_reconfigure, body, planner, world), settings.planning_workers)
+    return await offload(rt, partial(_reconfigure, body, rt.planner, rt.world))
 
 
 def _reconfigure(body: ReconfigureRequest, planner: HybridPlanner, world: World) -> Response:
@@ -145,22 +144,14 @@ def _subsample(result: PlanResult, max_samples: int) -> tuple[np.ndarray, bool]:
 
 
 @router.post("/plan", response_model=PlanResponse)
-async def plan(
-    body: PlanRequest,
-    planner: PlannerDep,
-    world: WorldDep,
-    state: StateDep,
-    settings: SettingsDep,
-    request: Request,
-) -> Response:
+async def plan(body: PlanRequest, rt: RuntimeDep) -> Response:
     """The batch hybrid plan from ``q_start`` (default: the arm's configuration) to ``goal``.
 
     The world (the request's obstacles, or the live world at the time of the request) is held
     static for the whole simulated run. 422: goal out of the grid, inside an inflated obstacle or
     out of reach; 409: no path, or the start closer than the safety distance to an obstacle.
     """
-    fn = partial(_plan, body, planner, world, state, settings)
-    return await offload(request, fn, settings.planning_workers)
+    return await offload(rt, partial(_plan, body, rt.planner, rt.world, rt.state, rt.settings))
 
 
 def _plan(
