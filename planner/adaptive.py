@@ -26,9 +26,19 @@ recomputed every control tick:
   stopping distance ``S_s = min(v_r T_s / 2, S_s_max)`` never exceeds ``v_r T_s / 2``). Where
   the limit is below ``min_speed_scale`` of the nominal tick motion, the arm holds
   (a protective stop): a stationary arm keeps no speed-dependent distance.
-- **Hysteresis.** A reconfiguration picks its configuration with ``hysteresis_m`` more
-  clearance than the trigger requires, so the arm stays in the new configuration family
-  while it remains safe instead of reconfiguring again at the next waypoint.
+- **A steady threshold.** The checks grow each person by the largest ``S_static`` it had
+  over the last ``hold_s`` seconds (the speed limit uses the current one). A hovering hand's
+  tremor, or motion-capture noise, makes its measured approach speed flip between 0 and a
+  few cm/s from frame to frame, and ``S_h = v_h (T_r + T_s)`` with it (by 3-6 cm on
+  hover-near-path): without the hold the grown obstacles breathe at the frame rate and a
+  configuration near the threshold passes and fails by turns.
+- **Hysteresis** (:mod:`planner.hybrid`). A reconfiguration picks its configuration with
+  room to move at ``pick_speed_mps`` past the person (else with ``hysteresis_m`` more
+  clearance than the trigger requires, else at the trigger), so the arm stays in the new
+  configuration family while it remains safe; it returns to the nominal tracking solution
+  only when that is clear by ``hysteresis_m`` more than required. A configuration the
+  required separation grew under (a person's approach speed rose) keeps moving as long as
+  its motion comes no closer, under the speed limit, instead of reconfiguring.
 """
 
 from __future__ import annotations
@@ -58,6 +68,15 @@ class AdaptiveOptions:
         creep_speed_mps: configurations must leave room for the arm to move at least this
             fast [m/s]: they are checked against ``S_static + creep (T_r + T_s / 2 + dt)``,
             so a configuration the planner accepts never forces a protective stop by itself.
+        hold_s: the checks use each person's largest speed-independent separation of the
+            last ``hold_s`` [s] (0: the current one).
+        pick_speed_mps: a reconfiguration first looks for a configuration that leaves room
+            to move at this speed [m/s] past the person, ``pick_speed_mps (T_r + T_s / 2 + dt)``
+            beyond the trigger (0: only ``hysteresis_m``).
+        pick_motion_s: a wider pick is taken only when its joint motion lasts at most this
+            long at full joint speed [s]; otherwise the next narrower one is tried (the
+            narrowest is taken regardless): a far family costs more time to reach than the
+            slower pass it saves.
         params: the ISO/TS 15066 constants; None takes the robot's ``safety:`` settings.
     """
 
@@ -65,10 +84,15 @@ class AdaptiveOptions:
     hysteresis_m: float = 0.05
     min_speed_scale: float = 0.02
     creep_speed_mps: float = 0.05
+    hold_s: float = 0.5
+    pick_speed_mps: float = 0.25
+    pick_motion_s: float = 0.8
     params: SeparationParams | None = None
 
     def __post_init__(self) -> None:
-        for name in ("horizon_s", "hysteresis_m", "min_speed_scale", "creep_speed_mps"):
+        for name in (
+            "horizon_s", "hysteresis_m", "min_speed_scale", "creep_speed_mps", "hold_s", "pick_speed_mps", "pick_motion_s",
+        ):  # fmt: skip
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 raise InvalidInput(f"{name} must be a finite number >= 0, got {v}")
@@ -83,7 +107,9 @@ class SafetyView:
     Attributes:
         check_obstacles: predicted copies grown by ``S_static - d_s`` (checks and A*).
         check_world: the same, packed for the collision layer.
-        required_static: (M,) S_static per obstacle [m].
+        required_static: (M,) S_static per obstacle now [m] (the speed limit's).
+        planning_static: (M,) the separation the checks grew each obstacle for [m] (at least
+            ``required_static``; the held value for people).
         clearance: (M,) conservative clearance of the current configuration [m].
         speed_limit: largest allowed robot speed [m/s] this tick (inf without obstacles).
     """
@@ -93,6 +119,14 @@ class SafetyView:
     required_static: np.ndarray
     clearance: np.ndarray
     speed_limit: float
+    planning_static: np.ndarray
+
+
+def pick_margin(params: SeparationParams, options: AdaptiveOptions, dt: float) -> float:
+    """Clearance [m] beyond the trigger that lets the arm move at ``pick_speed_mps`` (the
+    trigger already leaves room for ``creep_speed_mps``)."""
+    per_speed = params.reaction_time_s + params.stopping_time_s / 2.0 + dt
+    return max(options.pick_speed_mps - options.creep_speed_mps, 0.0) * per_speed
 
 
 def separation_params(robot: RobotModel, options: AdaptiveOptions, floor_m: float) -> SeparationParams:
@@ -112,11 +146,16 @@ def assess(
     *,
     safety_distance: float,
     dt: float,
+    floor: Sequence[float] | None = None,
 ) -> SafetyView:
-    """The adaptive mode's view of ``obstacles`` for the configuration ``q`` (6,) [rad]."""
+    """The adaptive mode's view of ``obstacles`` for the configuration ``q`` (6,) [rad].
+
+    ``floor`` (M,) [m]: a separation the checks must grow each obstacle for at least (the
+    held value of :class:`AdaptiveOptions`' ``hold_s``); the speed limit ignores it.
+    """
     if not obstacles:
         empty = collision.ObstacleSet.from_obstacles([])
-        return SafetyView([], empty, np.zeros(0), np.zeros(0), math.inf)
+        return SafetyView([], empty, np.zeros(0), np.zeros(0), math.inf, np.zeros(0))
     people = np.array([o.role == "person" for o in obstacles])
     required = np.full(len(obstacles), safety_distance)
     if people.any():
@@ -131,12 +170,15 @@ def assess(
     )
     per_speed = params.reaction_time_s + params.stopping_time_s / 2.0 + dt
     creep = options.creep_speed_mps * per_speed
+    planning = required if floor is None else np.maximum(required, np.asarray(floor, dtype=float))
     grown: list[Obstacle] = []
-    for ob, s, person in zip(obstacles, required, people, strict=True):
+    for ob, s, person in zip(obstacles, planning, people, strict=True):
         margin = max(float(s) - safety_distance, 0.0) + (creep if person else 0.0)
         for copy in predict([ob], options.horizon_s):
             grown.append(copy.inflated(margin) if margin > 0 else copy)
     # Speed and separation monitoring applies to people; objects keep the fixed distance.
     slack = float(np.min((clearance - required)[people])) if people.any() else math.inf
     limit = max(slack, 0.0) / per_speed if math.isfinite(slack) else math.inf
-    return SafetyView(grown, collision.ObstacleSet.from_obstacles(grown), required, clearance, limit)
+    return SafetyView(
+        grown, collision.ObstacleSet.from_obstacles(grown), required, clearance, limit, planning
+    )

@@ -30,7 +30,9 @@ from planner.obstacles import Obstacle
 from planner.robot import RobotModel
 from planner.separation import robot_speed
 
-EVENT_KINDS = ("replan", "reconfigure", "fallback", "hold", "resume", "slow", "goal_reached", "failed")
+EVENT_KINDS = (
+    "replan", "reconfigure", "return", "fallback", "hold", "resume", "slow", "goal_reached", "failed",
+)  # fmt: skip
 MODES = ("paper", "adaptive")
 
 
@@ -137,6 +139,8 @@ class PlanResult:
     tracking_error: np.ndarray  # (S,) |F(theta_k) - x_k| at each reached waypoint [m]
     waypoints: np.ndarray  # (W, 3) the last A* path [m]
     slowed_ticks: int = 0  # ticks whose motion the adaptive mode's speed limit scaled down
+    reconfigurations_avoided: int = 0  # single-threshold triggers the adaptive mode's band absorbed
+    returns_deferred: int = 0  # waypoints where the nominal solution was free but inside the band
 
     def count(self, kind: str) -> int:
         return sum(1 for e in self.events if e.kind == kind)
@@ -261,6 +265,8 @@ class HybridPlanner:
             tracking_error=np.array(s.tracking_error),
             waypoints=s.waypoints.copy() if s.waypoints is not None else np.zeros((0, 3)),
             slowed_ticks=s.slowed_ticks,
+            reconfigurations_avoided=s.reconfigurations_avoided,
+            returns_deferred=s.returns_deferred,
         )
 
 
@@ -303,6 +309,14 @@ class Session:
         )
         self.slowed_ticks = 0
         self.speed_scale = 1.0
+        self._dt = 0.02  # the last control period [s]
+        # Hysteresis (adaptive mode): the nominal tracking solution (eq. 5 steps from the start,
+        # never reconfigured) and whether the arm is in another configuration family now.
+        self.q_nominal = self.q.copy()
+        self.reconfigured = False
+        self.reconfigurations_avoided = 0
+        self.returns_deferred = 0
+        self._held: dict[str, list[tuple[float, float]]] = {}  # id -> [(t, S_static)] of the last hold_s
 
     # --- bookkeeping -----------------------------------------------------------------------
     def _emit(self, kind: str, t: float, detail: str = "", time_ms: float = 0.0, **data: object) -> Event:
@@ -345,9 +359,10 @@ class Session:
         self._emit("replan", t, why, ms, length_m=res.length_m)
         return True
 
-    def _ik_step(self, x: np.ndarray) -> np.ndarray:
-        """Eq. 5: theta_k = theta_{k-1} + J^+(theta_{k-1}) (x_k - F(theta_{k-1})), iterated."""
-        q = self.q.copy()
+    def _ik_step(self, x: np.ndarray, q_from: np.ndarray | None = None) -> np.ndarray:
+        """Eq. 5: theta_k = theta_{k-1} + J^+(theta_{k-1}) (x_k - F(theta_{k-1})), iterated
+        from ``q_from`` (default: the current configuration)."""
+        q = (self.q if q_from is None else q_from).copy()
         for _ in range(self.o.ik_iterations):
             err = x - K.tool_position(self.robot, q)[0]
             if np.linalg.norm(err) < 1e-5:
@@ -355,37 +370,108 @@ class Session:
             q = q + np.linalg.pinv(K.jacobian(self.robot, q)[0]) @ err
         return np.clip(q, self.robot.lower, self.robot.upper)
 
-    def _free(self, q: np.ndarray, obstacles: collision.ObstacleSet) -> bool:
-        return bool(self.checker.is_free(q, obstacles, self.o.safety_distance))
+    def _free(self, q: np.ndarray, obstacles: collision.ObstacleSet, safety: float | None = None) -> bool:
+        d = self.o.safety_distance if safety is None else safety
+        return bool(self.checker.is_free(q, obstacles, d))
 
-    def _motion_free(self, q0: np.ndarray, q1: np.ndarray, obstacles: collision.ObstacleSet) -> bool:
-        ok, _ = collision.motion_free(
-            self.robot, q0, q1, obstacles, self.o.safety_distance, checker=self.checker
-        )
+    def _motion_free(
+        self, q0: np.ndarray, q1: np.ndarray, obstacles: collision.ObstacleSet, safety: float | None = None
+    ) -> bool:
+        d = self.o.safety_distance if safety is None else safety
+        ok, _ = collision.motion_free(self.robot, q0, q1, obstacles, d, checker=self.checker)
         return bool(ok)
+
+    def _keep_distance(self, obstacles: collision.ObstacleSet) -> tuple[float, float]:
+        """(distance a motion from the current configuration must keep [m], its clearance [m]).
+
+        Paper mode: the safety distance d_s. Adaptive mode: d_s too, unless the required
+        separation has grown under the arm (a person's approach speed rose, so the grown,
+        predicted obstacles now reach within d_s of the configuration it already has). Then a
+        motion may not come closer than the arm already is (less 1 mm, the conservative
+        layer's tolerance; OMRM's transition rule): moving away or alongside is allowed, and
+        the per-tick speed limit keeps the true S_p meanwhile (it holds the arm when even the
+        speed-independent part is not kept). Without this, every new frame of a person who
+        stays near made the re-check of the committed motion fail at its first sample, and
+        the arm reconfigured once per control tick (32 times on hover-near-path).
+        """
+        d_s = self.o.safety_distance
+        if not self.adaptive or not len(obstacles):
+            return d_s, float("inf")
+        status, touching, d0 = collision.clearance_state(self.robot, self.q, obstacles, d_s)
+        if status == collision.FREE or d0 >= d_s or touching or d0 <= 2e-3:
+            return d_s, d0
+        return d0 - 1e-3, d0
+
+    def _step_ok(self, q1: np.ndarray, obstacles: collision.ObstacleSet, keep: float, d0: float) -> bool:
+        """The eq. 5 step q1 and the motion to it keep ``keep`` [m]; when the arm is inside d_s
+        already (``keep < d_s``), q1 must also end no closer than the arm is now (``d0``)."""
+        d_s = self.o.safety_distance
+        end = d_s if keep >= d_s else min(d_s, d0)
+        return self._free(q1, obstacles, end) and self._motion_free(self.q, q1, obstacles, keep)
 
     def _decide(self, obstacles: collision.ObstacleSet, t: float) -> bool:
         """Choose the joint target for the current waypoint. False when the arm must hold."""
         assert self.waypoints is not None
         x = self.waypoints[self.k]
-        q_ik = self._ik_step(x)
-        if self._free(q_ik, obstacles) and self._motion_free(self.q, q_ik, obstacles):
-            self.targets = [q_ik]
-            return True
+        d_s = self.o.safety_distance
+        if self.adaptive:
+            # The nominal tracking solution advances along every waypoint, reconfigured or not.
+            q_nom = self._ik_step(x, self.q_nominal)
+            band = self.o.adaptive.hysteresis_m
+            if self.reconfigured:
+                keep, d0 = self._keep_distance(obstacles)
+                if self._free(q_nom, obstacles, d_s + band) and self._motion_free(
+                    self.q, q_nom, obstacles, keep
+                ):
+                    # Clear of the trigger by the whole band: back to the nominal family.
+                    self.q_nominal = q_nom
+                    self.targets = [q_nom]
+                    self.reconfigured = False
+                    self._emit(
+                        "return",
+                        t,
+                        f"nominal configuration clear by {band * 100:.0f} cm more than required at waypoint {self.k}",
+                        q_old=self.q.tolist(),
+                        q_new=q_nom.tolist(),
+                    )
+                    return True
+                if self._free(q_nom, obstacles):
+                    self.returns_deferred += 1  # free, but inside the band: stay (no chatter)
+            q_ik = self._ik_step(x)
+            keep, d0 = self._keep_distance(obstacles)
+            if self._step_ok(q_ik, obstacles, keep, d0):
+                if keep < d_s and not (
+                    self._free(q_ik, obstacles) and self._motion_free(self.q, q_ik, obstacles)
+                ):
+                    self.reconfigurations_avoided += 1  # a single-threshold trigger would fire here
+                self.targets = [q_ik]
+                self.q_nominal = q_ik if not self.reconfigured else q_nom
+                return True
+        else:
+            q_ik = self._ik_step(x)
+            if self._free(q_ik, obstacles) and self._motion_free(self.q, q_ik, obstacles):
+                self.targets = [q_ik]
+                return True
         t0 = time.perf_counter()
         res = None
-        if self.adaptive and self.o.adaptive.hysteresis_m > 0:
-            # Pick with more clearance than the trigger needs, so the new family stays safe.
-            wide = replace(
-                self.o.omrm, safety_distance=self.o.omrm.safety_distance + self.o.adaptive.hysteresis_m
-            )
-            res = omrm.reconfigure(self.p.database, self.q, x, obstacles, wide, checker=self.checker)
+        if self.adaptive:
+            # Pick with more clearance than the trigger needs, so the new family stays safe:
+            # room to pass the person at speed if the database has it, else the band.
+            assert self.separation is not None
+            margins = self._pick_margins()
+            for i, margin in enumerate(margins):
+                wide = replace(self.o.omrm, safety_distance=self.o.omrm.safety_distance + margin)
+                res = omrm.reconfigure(self.p.database, self.q, x, obstacles, wide, checker=self.checker)
+                last = i == len(margins) - 1
+                if res.ok and res.q is not None and (last or self._quick(res.q)):
+                    break
         if res is None or not res.ok:
             res = omrm.reconfigure(self.p.database, self.q, x, obstacles, self.o.omrm, checker=self.checker)
         ms = (time.perf_counter() - t0) * 1e3
         self.omrm_ms.append(ms)
         if res.ok and res.q is not None:
             self.targets = [res.q]
+            self.reconfigured = True
             self._emit(
                 "reconfigure",
                 t,
@@ -409,12 +495,25 @@ class Session:
         ms = (time.perf_counter() - t0) * 1e3
         if fb.ok and fb.path is not None and len(fb.path) > 1:
             self.targets = [np.asarray(p, dtype=float) for p in fb.path[1:]]
+            self.reconfigured = True
             self._emit("fallback", t, f"OMRM: {res.reason}; RRT-Connect path of {len(fb.path)} states", ms)
             return True
         self._hold(
             t, f"no safe configuration for waypoint {self.k}: OMRM: {res.reason}; fallback: {fb.reason}"
         )
         return False
+
+    def _pick_margins(self) -> list[float]:
+        """Clearances [m] beyond the trigger a reconfiguration tries, widest first."""
+        assert self.separation is not None
+        a = self.o.adaptive
+        speed = adaptive.pick_margin(self.separation, a, self._dt)
+        return [m for m in sorted({speed, a.hysteresis_m}, reverse=True) if m > 0]
+
+    def _quick(self, q: np.ndarray) -> bool:
+        """Whether the joint motion to ``q`` takes at most ``pick_motion_s`` at full joint speed."""
+        change = float(np.max(np.abs(q - self.q)))
+        return change <= self.o.max_joint_speed * self.o.adaptive.pick_motion_s
 
     def _hold(self, t: float, reason: str) -> None:
         if self.state != "holding" or self.hold_reason != reason:
@@ -435,6 +534,7 @@ class Session:
         if not np.isfinite(dt) or dt <= 0:
             raise InvalidInput(f"dt must be > 0 [s], got {dt}")
         self.t = self.t + dt if t is None else float(t)
+        self._dt = dt
         n_events = len(self.events)
         world = collision.ObstacleSet.from_obstacles(obstacles)  # validated and packed once per tick
         if self.state in ("goal_reached", "failed"):
@@ -442,15 +542,18 @@ class Session:
         prior_scale, self.speed_scale = self.speed_scale, 1.0
         view = None
         if self.separation is not None:
+            current = list(world.obstacles)
             view = adaptive.assess(
                 self.robot,
                 self.q,
-                list(world.obstacles),
+                current,
                 self.separation,
                 self.o.adaptive,
                 safety_distance=self.o.safety_distance,
                 dt=dt,
+                floor=self._held_floor(current),
             )
+            self._hold_requirements(current, view.required_static)
             obstacles, obstacle_list = view.check_world, view.check_obstacles
         else:
             obstacles, obstacle_list = world, list(world.obstacles)
@@ -481,7 +584,11 @@ class Session:
             # The world changed under the committed motion: re-check the part the arm is about
             # to cover (the whole motion once that part reaches the target).
             look = self._lookahead()
-            if not self._motion_free(self.q, look, obstacles):
+            keep, _ = self._keep_distance(obstacles)
+            free = self._motion_free(self.q, look, obstacles, keep)
+            if free and keep < self.o.safety_distance and not self._motion_free(self.q, look, obstacles):
+                self.reconfigurations_avoided += 1  # a single-threshold re-check would reconfigure
+            if not free:
                 self.targets = []
                 if not self._decide(obstacles, self.t):
                     return self._result(world, n_events)
@@ -503,6 +610,22 @@ class Session:
             if not self.targets:
                 self._waypoint_reached()
         return self._result(world, n_events)
+
+    def _held_floor(self, obstacles: Sequence[Obstacle]) -> list[float]:
+        """Each obstacle's largest S_static over the last ``hold_s`` [m] (0 when new)."""
+        horizon = self.t - self.o.adaptive.hold_s
+        out = []
+        for ob in obstacles:
+            past = [v for t, v in self._held.get(ob.id, ()) if t > horizon]
+            out.append(max(past, default=0.0))
+        return out
+
+    def _hold_requirements(self, obstacles: Sequence[Obstacle], required: np.ndarray) -> None:
+        horizon = self.t - self.o.adaptive.hold_s
+        held = {}
+        for ob, s in zip(obstacles, required.tolist(), strict=True):
+            held[ob.id] = [(t, v) for t, v in self._held.get(ob.id, ()) if t > horizon] + [(self.t, s)]
+        self._held = held
 
     def _lookahead(self) -> np.ndarray:
         """The part of the committed motion the arm can cover within ``recheck_horizon_s``.

@@ -5,10 +5,18 @@ the robot base frame [m], times in seconds from the scenario start, orientations
 An obstacle moves linearly between its keyframes, rests at the first keyframe before it and
 at the last one after it, and exists only in ``[appear_s, vanish_s)``. Its velocity is the
 slope of the current keyframe segment (zero while it rests).
+
+An obstacle may add ``jitter``: small seeded pseudo-random displacements on top of its
+keyframe motion (a hand's tremor, motion-capture noise). Every ``period_s`` a new offset is
+drawn uniformly from ``[-amplitude_m, amplitude_m]`` per axis, and the offset moves linearly
+between consecutive draws, so its slope adds to the velocity: the planner sees the jittery
+velocities a finite-difference estimate of such a signal gives. The same seed gives the same
+jitter on every run.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 from pathlib import Path
@@ -42,6 +50,30 @@ class Keyframe(_Strict):
     orientation: Quat | None = None
 
 
+class Jitter(_Strict):
+    """Seeded piecewise-linear jitter added to an obstacle's keyframe motion (see the module)."""
+
+    amplitude_m: Annotated[float, Field(gt=0.0, le=0.05, allow_inf_nan=False)]
+    period_s: Annotated[float, Field(ge=0.005, le=10.0, allow_inf_nan=False)]
+    seed: Annotated[int, Field(ge=0)] = 0
+
+    def offset(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(displacement (3,) [m], its velocity (3,) [m/s]) at time ``t`` >= 0 [s]."""
+        i = int(t // self.period_s)
+        knots = _jitter_knots(self.seed, self.amplitude_m, -(-(i + 2) // 1024))
+        s = t / self.period_s - i
+        a, b = knots[i], knots[i + 1]
+        return a + s * (b - a), (b - a) / self.period_s
+
+
+@functools.lru_cache(maxsize=64)
+def _jitter_knots(seed: int, amplitude: float, blocks: int) -> np.ndarray:
+    """The first ``1024 blocks`` jitter offsets (1024 blocks, 3) [m]: prefixes of one seeded
+    sequence, so a longer run does not change the offsets of a shorter one."""
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-amplitude, amplitude, size=(blocks * 1024, 3))
+
+
 class ScenarioObstacle(_Strict):
     id: Annotated[str, Field(min_length=1, max_length=64)]
     kind: Literal["box", "sphere", "cylinder", "capsule"]
@@ -53,6 +85,7 @@ class ScenarioObstacle(_Strict):
     keyframes: Annotated[list[Keyframe], Field(min_length=1)]
     appear_s: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] = 0.0
     vanish_s: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] | None = None
+    jitter: Jitter | None = None
 
     @model_validator(mode="after")
     def _check(self) -> ScenarioObstacle:
@@ -82,6 +115,9 @@ class ScenarioObstacle(_Strict):
             pos = pa + s * (pb - pa)
             velocity = (pb - pa) / (b.t - a.t)
             quat = a.orientation if s < 0.5 or b.orientation is None else b.orientation
+        if self.jitter is not None and not validate_only:
+            offset, drift = self.jitter.offset(max(float(t), 0.0))
+            pos, velocity = pos + offset, velocity + drift
         return make_obstacle(
             self.id,
             self.kind,
