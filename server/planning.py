@@ -1,6 +1,10 @@
 """What the routes and the task manager share on the way into the planner.
 
-- :func:`request_world`: a request's own obstacles, or a snapshot of the live world;
+- :func:`request_world`: a request's own obstacles, or a snapshot of the live world; the
+  planner obstacles built from a request's list are cached (:func:`cached_obstacles`, the last
+  ``OBSTACLE_CACHE_SIZE`` distinct lists): clients repeat the same scene, and building is
+  ~35 us an obstacle. Sharing them is as safe as sharing the live world's, which the control
+  loop and every request already read at once: the planner never writes an obstacle;
 - :func:`options_for`: the planner's options with a request's safety distance and speeds;
 - :func:`check_goal` / :func:`check_start`: refuse a goal or start early, with the planner's
   reason (out of the grid or inside an inflated obstacle: ``OutsideGrid``, 422; out of the
@@ -12,6 +16,8 @@
 
 from __future__ import annotations
 
+import functools
+import json
 import logging
 import time
 from collections.abc import Iterable, Sequence
@@ -36,6 +42,8 @@ from server.world import World, build_obstacles
 
 log = logging.getLogger(__name__)
 
+OBSTACLE_CACHE_SIZE = 64
+
 # The paper's simulation set-up (paper-sim-1): start, goal and the box that forces a reconfiguration.
 WARM_UP_Q = np.array([3.088992, -1.761026, 1.896187, -1.729074, -1.612932, 0.0])
 WARM_UP_GOAL = np.array([0.45, 0.25, 0.25])
@@ -50,9 +58,19 @@ def request_world(
         InvalidObstacle: a request obstacle the planner rejects.
     """
     if obstacles is not None:
-        return build_obstacles(o.model_dump() for o in obstacles), None
+        return cached_obstacles(tuple(o.model_dump_json(exclude_none=True) for o in obstacles)), None
     snap = world.snapshot()
     return snap.obstacles, snap.version
+
+
+@functools.lru_cache(maxsize=OBSTACLE_CACHE_SIZE)
+def cached_obstacles(specs: tuple[str, ...]) -> tuple[Obstacle, ...]:
+    """:func:`~server.world.build_obstacles` of validated obstacle models' JSON, one string each (cached).
+
+    Raises:
+        InvalidObstacle: as ``build_obstacles`` (errors are not cached).
+    """
+    return build_obstacles(json.loads(s) for s in specs)
 
 
 def options_for(

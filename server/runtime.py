@@ -57,9 +57,8 @@ class Runtime:
     tasks: TaskManager
     replay: ScenarioReplay
     viewer: Viewer | None
-    planning_pool: (
-        ThreadPoolExecutor  # settings.planning_workers threads for one-shot plans (routes/planning.py)
-    )
+    planning_pool: ThreadPoolExecutor  # settings.planning_workers threads: /path, /reconfigure
+    batch_pool: ThreadPoolExecutor  # settings.batch_workers threads: /plan (see routes/planning.py)
 
     def database_summary(self) -> dict | None:
         """The database's ``info()`` (header and sizes), or ``None`` when none is loaded."""
@@ -158,6 +157,7 @@ def open_runtime(
             scenarios=scenario_names(),
         )
     pool = ThreadPoolExecutor(settings.planning_workers, thread_name_prefix="planning")
+    batch = ThreadPoolExecutor(settings.batch_workers, thread_name_prefix="batch-plan")
     rt = Runtime(
         settings,
         robot,
@@ -171,7 +171,8 @@ def open_runtime(
         tasks,
         replay,
         viewer,
-        pool,
+        planning_pool=pool,
+        batch_pool=batch,
     )
     if viewer is not None:
         _wire_viewer(viewer, rt)
@@ -186,4 +187,5 @@ def open_runtime(
         replay.stop()
         tasks.close()
         control.stop()
-        pool.shutdown(wait=False, cancel_futures=True)  # a plan in progress ends on its own
+        for p in (pool, batch):
+            p.shutdown(wait=False, cancel_futures=True)  # a plan in progress ends on its own

@@ -56,11 +56,19 @@ class Settings(BaseSettings):
         default=True, description="run one small plan at start-up (loads the compiled kernels before a task)"
     )
     planning_workers: int = Field(
-        default=2,
+        default=1,
         ge=1,
         le=64,
-        description="POST /path, /reconfigure and /plan computed at once (more wait); keeps the control loop's "
-        "share of the interpreter lock",
+        description="POST /path and /reconfigure computed at once (more wait); the planner holds the interpreter "
+        "lock, so one thread serves as many requests/s as two, and a second only takes the lock from the "
+        "control loop (reliability bench: control period p99 65 -> 43 ms, OMRM p99 16 -> 6 ms)",
+    )
+    batch_workers: int = Field(
+        default=1,
+        ge=1,
+        le=64,
+        description="POST /plan computed at once (more wait), in threads of their own: a plan of seconds never "
+        "holds up /path and /reconfigure",
     )
     switch_interval_ms: float = Field(
         default=1.0,

@@ -1,11 +1,13 @@
 """One-shot planning: A* (``/path``), OMRM (``/reconfigure``) and the batch hybrid plan (``/plan``).
 
 The planning runs in worker threads, so a slow plan never blocks the event loop (the feed and
-``/ws/state`` keep going), but at most ``settings.planning_workers`` at a time: the runtime's
-``planning_pool`` has that many threads (:func:`offload`). The planner holds the interpreter
-lock, so more planning threads add no throughput, only contention with the control loop's
-thread (20 concurrent clients on 40 pool threads pushed the control period's p99 from 20 to
-~100 ms). Requests beyond that wait in the pool's queue, holding nothing; one whose client
+``/ws/state`` keep going), but few at a time (:func:`offload`): ``/path`` and ``/reconfigure``
+in the runtime's ``planning_pool`` (``settings.planning_workers`` threads, default 1), ``/plan``
+in its ``batch_pool`` (``settings.batch_workers``, default 1), so that a plan of seconds never
+holds up the millisecond requests. The planner holds the interpreter lock, so more planning
+threads add no throughput, only contention with the control loop's thread (20 concurrent
+clients on 40 pool threads pushed the control period's p99 from 20 to ~100 ms; 2 planning
+threads instead of 1: 65 instead of 43 ms, for the same requests/s). Requests beyond that wait in the pool's queue, holding nothing; one whose client
 left before its turn is dropped from the queue (the awaiting coroutine's cancellation cancels
 the queued job). The hop is ``loop.run_in_executor`` rather than ``anyio.to_thread`` with a
 capacity limiter: the same bound for about half the event loop's work per request (profiled
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Callable
+from concurrent.futures import Executor
 from dataclasses import replace
 from functools import partial
 
@@ -33,7 +36,6 @@ from pydantic import BaseModel
 from planner import HybridPlanner, NoCollisionFreeCandidate, PlanResult, UnreachableTarget
 from server.deps import RuntimeDep
 from server.planning import check_goal, check_joint_limits, check_start, options_for, request_world
-from server.runtime import Runtime
 from server.schemas import (
     JointChange,
     PathRequest,
@@ -56,9 +58,9 @@ def _json(model: BaseModel) -> Response:
     return Response(model.model_dump_json(), media_type="application/json")
 
 
-async def offload(rt: Runtime, fn: Callable[[], Response]) -> Response:
-    """Run ``fn`` in one of the runtime's ``planning_workers`` planning threads (queued when all are busy)."""
-    return await asyncio.get_running_loop().run_in_executor(rt.planning_pool, fn)
+async def offload(pool: Executor, fn: Callable[[], Response]) -> Response:
+    """Run ``fn`` in one of ``pool``'s threads (queued when all are busy)."""
+    return await asyncio.get_running_loop().run_in_executor(pool, fn)
 
 
 def _timing(values: np.ndarray) -> TimingSummary:
@@ -73,7 +75,7 @@ async def plan_path(body: PathRequest, rt: RuntimeDep) -> Response:
 
     422 when start or goal lies outside the grid or inside an inflated obstacle; 409 when no path exists.
     """
-    return await offload(rt, partial(_path, body, rt.planner, rt.world))
+    return await offload(rt.planning_pool, partial(_path, body, rt.planner, rt.world))
 
 
 def _path(body: PathRequest, planner: HybridPlanner, world: World) -> Response:
@@ -103,7 +105,7 @@ async def reconfigure(body: ReconfigureRequest, rt: RuntimeDep) -> Response:
 
     422 when no stored configuration reaches the position; 409 with the reason when none is free.
     """
-    return await offload(rt, partial(_reconfigure, body, rt.planner, rt.world))
+    return await offload(rt.planning_pool, partial(_reconfigure, body, rt.planner, rt.world))
 
 
 def _reconfigure(body: ReconfigureRequest, planner: HybridPlanner, world: World) -> Response:
@@ -151,7 +153,7 @@ async def plan(body: PlanRequest, rt: RuntimeDep) -> Response:
     static for the whole simulated run. 422: goal out of the grid, inside an inflated obstacle or
     out of reach; 409: no path, or the start closer than the safety distance to an obstacle.
     """
-    return await offload(rt, partial(_plan, body, rt.planner, rt.world, rt.state, rt.settings))
+    return await offload(rt.batch_pool, partial(_plan, body, rt.planner, rt.world, rt.state, rt.settings))
 
 
 def _plan(
