@@ -52,7 +52,9 @@ b. transition check: the joint-space motion current -> theta*_k is checked with
    :func:`planner.collision.check_motion` (no capsule point moves more than ``max_step_m``
    between checks); a candidate whose transition collides is skipped. Each candidate's
    own (unrefined) transition is first tried at ``coarse_samples`` evenly spread samples,
-   middle first, and the candidate is skipped at once when one certainly collides. When a
+   middle first, and the candidate is skipped at once when one certainly collides; the
+   first collision-free candidate, usually the answer, is refined and walked before that
+   check (which then runs only if the refined one fails). When a
    person has come closer than d_s to the current configuration, the transition may not
    come closer than the start already is (moving away is allowed);
 c. orientation cone (off by default): only candidates whose tool z axis is within
@@ -338,8 +340,8 @@ def _result(
         q = np.array(q, dtype=float)
         q.setflags(write=False)
         d = (q - q_cur).tolist()
-        rmse = math.sqrt(sum(v * v for v in d) / len(d))
-        mean_abs = sum(abs(v) for v in d) / len(d)
+        rmse = math.hypot(*d) / math.sqrt(len(d))
+        mean_abs = sum(map(abs, d)) / len(d)
     else:
         rmse = mean_abs = math.nan
     out = OMRMResult(ok, q, rmse, mean_abs, error, candidates, checked, timings, **extra)
@@ -485,6 +487,16 @@ def reconfigure(
         T["transition"] += (perf() - t) * 1e3
         return v.status
 
+    def coarse(q_end: np.ndarray) -> bool:
+        """A few evenly spread samples of q_cur -> q_end: True when one certainly collides."""
+        nonlocal work
+        t = perf()
+        hit, used = coarse_collides(robot, q_cur, q_end, ob, trans_safety, opts.coarse_samples)
+        work += used
+        T["transition"] += (perf() - t) * 1e3
+        return hit
+
+    first = True
     budget_reason = (
         f"the transition budget ({budget} walk samples) is spent without a free transition; "
         "use the fallback planner"
@@ -512,6 +524,9 @@ def reconfigure(
             if after_fallback >= opts.refine_lookahead:
                 break
             after_fallback += 1
+        # The first free candidate is usually the answer: it is refined and walked before its
+        # coarse check (which only saves work on candidates that turn out to be skipped).
+        coarse_pending = opts.transition_check
         if opts.transition_check:
             if opts.max_transitions is not None and skipped >= opts.max_transitions:
                 return fail(
@@ -520,13 +535,12 @@ def reconfigure(
                 )
             if budget and work >= budget:
                 return fail(budget_reason)
-            t = perf()
-            hit, used = coarse_collides(robot, q_cur, q_raw, ob, trans_safety, opts.coarse_samples)
-            work += used
-            T["transition"] += (perf() - t) * 1e3
-            if hit:  # the candidate's own transition certainly collides: skip it unrefined
-                skipped += 1
-                continue
+            if not (opts.refine and first):
+                coarse_pending = False
+                if coarse(q_raw):  # the candidate's own transition certainly collides: skip it unrefined
+                    skipped += 1
+                    continue
+        first = False
         if opts.refine:
             t = perf()
             q_ref, err_ref, clear, _ = refine_clear(
@@ -547,6 +561,9 @@ def reconfigure(
                 ok = status == FREE
             if ok:
                 return finish(q_ref, err_ref, rank, True)
+            if coarse_pending and coarse(q_raw):
+                skipped += 1
+                continue
             if opts.require_refined:
                 unrefinable += 1
                 continue
