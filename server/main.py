@@ -7,6 +7,7 @@ import sys
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from types import FrameType
+from typing import Any
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
@@ -18,6 +19,7 @@ from server.middleware import BodySizeLimit
 from server.routes import api_router
 from server.runtime import Runtime, open_runtime
 from server.settings import Settings
+from server.ws_protocol import bounded_ws_protocol
 
 
 def create_app(
@@ -53,6 +55,7 @@ def create_app(
         app.state.runtime = None
 
     app = FastAPI(title="hybrid-planner", version="0.1.0", lifespan=lifespan)
+    app.state.settings = settings  # for uvicorn_options() before the lifespan has run
     errors.install(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(
@@ -64,6 +67,20 @@ def create_app(
     app.include_router(api_router)
     app.mount("/static", StaticFiles(directory=settings.static_dir), name="static")
     return app
+
+
+def uvicorn_options(settings: Settings) -> dict[str, Any]:
+    """The uvicorn options the service runs with (``serve`` and ``server.testing.ServerThread``).
+
+    ``ws_max_size``: the hard WebSocket message limit (bigger: close 1009); ``ws``: uvicorn's
+    protocol with ``ws_send_buffer_bytes`` of send buffering per connection (``server.ws_protocol``);
+    ``access_log``: off unless ``settings.access_log``.
+    """
+    return {
+        "ws_max_size": settings.max_body_bytes,
+        "ws": bounded_ws_protocol(settings.ws_send_buffer_bytes),
+        "access_log": settings.access_log,
+    }
 
 
 def serve(host: str = "127.0.0.1", port: int = 8000, viewer_port: int = 8080, robot: str = "ur5e") -> None:
@@ -93,14 +110,7 @@ def serve(host: str = "127.0.0.1", port: int = 8000, viewer_port: int = 8080, ro
     previous = signal.signal(signal.SIGTERM, _exit_cleanly)
     sys.setswitchinterval(settings.switch_interval_ms / 1000.0)
     try:
-        uvicorn.run(
-            app,
-            host=host,
-            port=port,
-            ws_max_size=settings.max_body_bytes,
-            log_level="info",
-            access_log=settings.access_log,
-        )
+        uvicorn.run(app, host=host, port=port, log_level="info", **uvicorn_options(settings))
     finally:
         signal.signal(signal.SIGTERM, previous)
 

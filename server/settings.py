@@ -35,6 +35,20 @@ class Settings(BaseSettings):
     )
     max_body_bytes: int = Field(default=1 << 20, gt=0, description="largest HTTP request body [bytes]")
     ws_max_frame_bytes: int = Field(default=64 << 10, gt=0, description="largest feed frame accepted [bytes]")
+    ws_send_buffer_bytes: int = Field(
+        default=64 << 10,
+        ge=4 << 10,
+        le=16 << 20,
+        description="per WebSocket connection: the server's socket send buffer (SO_SNDBUF) and its transport's "
+        "write high-water mark [bytes]; bounds what a client that reads nothing holds and how soon its sends block",
+    )
+    ws_send_timeout_s: float = Field(
+        default=5.0,
+        gt=0.0,
+        le=600.0,
+        description="/ws/state: a client whose frame cannot be sent for this long (it reads nothing) is closed "
+        "with 1008 [s]",
+    )
     cors_origins: list[str] | None = Field(
         default=None, description="allowed browser origins; default: only the service's own"
     )

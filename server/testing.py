@@ -17,6 +17,9 @@ from types import TracebackType
 import uvicorn
 from fastapi import FastAPI
 
+from server.main import uvicorn_options
+from server.settings import Settings
+
 
 def free_port(host: str = "127.0.0.1") -> int:
     """A port the OS reports free right now (another process may still take it)."""
@@ -43,18 +46,24 @@ class ServerThread:
     """``with ServerThread(app) as srv:`` serves ``app`` on ``srv.port`` until the block ends.
 
     The listening socket is bound here (port 0: the OS picks), so there is no race for the port.
-    ``ws_max_size`` is uvicorn's hard WebSocket message limit (bigger messages close with 1009).
+    uvicorn runs with the options of ``hybrid-planner serve`` for the app's settings
+    (:func:`server.main.uvicorn_options`); ``ws_max_size``, when given, overrides its hard
+    WebSocket message limit (bigger messages close with 1009).
     """
 
     def __init__(
-        self, app: FastAPI, *, host: str = "127.0.0.1", ws_max_size: int = 1 << 20, timeout: float = 20.0
+        self, app: FastAPI, *, host: str = "127.0.0.1", ws_max_size: int | None = None, timeout: float = 20.0
     ):
         self.host, self.timeout = host, timeout
         self._sock = socket.socket()
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self._sock.bind((host, 0))
         self.port = int(self._sock.getsockname()[1])
-        config = uvicorn.Config(app, log_level="warning", ws_max_size=ws_max_size, lifespan="on")
+        settings = getattr(app.state, "settings", None)
+        options = uvicorn_options(settings if isinstance(settings, Settings) else Settings())
+        if ws_max_size is not None:
+            options["ws_max_size"] = ws_max_size
+        config = uvicorn.Config(app, log_level="warning", lifespan="on", **options)
         self.server = uvicorn.Server(config)
         self._thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self._sock]}, daemon=True)
 

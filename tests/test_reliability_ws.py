@@ -2,7 +2,8 @@
 
 Promises: whatever a client sends (malformed JSON, binary frames, frames over 64 KiB, a flood of
 20,000 frames, connections that never read or vanish mid-frame), the server answers with an error
-reply or a documented close code (1009: over the hard limit; 1008: a /ws/state client too slow),
+reply or a documented close code (1009: over the hard limit; 1008: a /ws/state client that reads
+nothing, within its bounded send buffers' fill time plus ``ws_send_timeout_s``),
 other clients and the control loop keep going (its tick count advances at the control rate, read
 from GET /stats), no acknowledged world update is lost, and memory stays bounded (VmRSS of this
 process, which runs the server in a thread).
@@ -226,3 +227,100 @@ def test_never_reading_and_vanishing_clients_do_not_hurt_the_others(srv: ServerT
     for s in silent:
         _abort(s)
     assert rss_mb() - rss0 < MAX_RSS_GROWTH_MB
+
+
+SLOW_BUFFER_BYTES = 16 << 10
+SLOW_TIMEOUT_S = 1.0
+SLOW_CLOSE_BUDGET_S = 12.0
+
+
+@pytest.fixture(scope="module")
+def slow_srv() -> Iterator[ServerThread]:
+    """A server whose WebSocket send buffers are small and whose /ws/state send timeout is 1 s."""
+    app = make_app(ws_send_buffer_bytes=SLOW_BUFFER_BYTES, ws_send_timeout_s=SLOW_TIMEOUT_S)
+    with ServerThread(app, timeout=60) as s:
+        yield s
+
+
+def _frames(s: socket.socket, budget_s: float) -> Iterator[tuple[int, bytes]]:
+    """Server-to-client WebSocket frames ``(opcode, payload)`` read from ``s``: up to a close frame,
+    the socket's end or ``budget_s``."""
+    buf = b""
+    deadline = time.monotonic() + budget_s
+
+    def need(n: int) -> bytes:
+        nonlocal buf
+        while len(buf) < n:
+            s.settimeout(max(0.01, deadline - time.monotonic()))
+            chunk = s.recv(1 << 16)
+            if not chunk:
+                raise EOFError
+            buf += chunk
+        out, buf = buf[:n], buf[n:]
+        return out
+
+    try:
+        while time.monotonic() < deadline:
+            b0, b1 = need(2)
+            n = b1 & 0x7F
+            if n == 126:
+                n = struct.unpack("!H", need(2))[0]
+            elif n == 127:
+                n = struct.unpack("!Q", need(8))[0]
+            yield b0 & 0x0F, need(n)
+            if b0 & 0x0F == 0x8:
+                return
+    except (EOFError, TimeoutError, OSError):
+        return
+
+
+def test_a_state_client_that_never_reads_is_closed_with_1008(slow_srv: ServerThread) -> None:
+    """A raw client (4 KiB receive buffer) that never reads: closed with 1008 while another client
+    keeps its 50 Hz and the control loop keeps ticking; the close frame is the last thing it gets."""
+    seen: list[dict[str, Any]] = []
+    good_frames = [0]
+    done = threading.Event()
+
+    def watch_state() -> None:  # the reading client, in its own thread and event loop
+        async def watch() -> None:
+            async with websockets.connect(f"{slow_srv.ws_url}/ws/state") as ws:
+                while not done.is_set():
+                    body = json.loads(await asyncio.wait_for(ws.recv(), 5))
+                    good_frames[0] += 1
+                    seen.extend(body["events"])
+
+        asyncio.run(watch())
+
+    watcher = threading.Thread(target=watch_state)
+    watcher.start()
+    try:
+        time.sleep(0.2)
+        ticks0, frames0 = ticks(slow_srv), good_frames[0]
+        silent = _handshake(slow_srv.port, "/ws/state", rcvbuf=4096)
+        me = f"127.0.0.1:{silent.getsockname()[1]}"
+        t0 = time.monotonic()
+        closed_after = None
+        while time.monotonic() - t0 < SLOW_CLOSE_BUDGET_S:
+            if any(e["kind"] == "client_closed" and (e["data"] or {}).get("client") == me for e in seen):
+                closed_after = time.monotonic() - t0
+                break
+            time.sleep(0.05)
+        elapsed = time.monotonic() - t0
+        ticked, got = ticks(slow_srv) - ticks0, good_frames[0] - frames0
+        # Now read what the server queued: state frames, then the close frame.
+        frames = list(_frames(silent, 5.0))
+        _abort(silent)
+    finally:
+        done.set()
+        watcher.join(timeout=10)
+    queued = sum(len(p) for _, p in frames)
+    print(f"never-reading client closed after {closed_after} s; {len(frames)} frames, {queued} bytes queued")
+    assert closed_after is not None, f"not closed within {SLOW_CLOSE_BUDGET_S} s"
+    assert closed_after >= SLOW_TIMEOUT_S
+    assert frames and frames[-1][0] == 0x8, [op for op, _ in frames[-3:]]
+    assert struct.unpack("!H", frames[-1][1][:2])[0] == 1008
+    assert all(op == 0x1 for op, _ in frames[:-1])  # state frames (text)
+    assert queued < 16 * SLOW_BUFFER_BYTES, f"{queued} bytes were queued for a client that read nothing"
+    rate_hz = httpx.get(f"{slow_srv.url}/stats").json()["rate_hz"]
+    assert got >= 0.5 * rate_hz * elapsed, f"the reading client got {got} frames in {elapsed:.1f} s"
+    assert ticked >= 0.5 * rate_hz * elapsed, "the control loop stalled"

@@ -2,14 +2,18 @@
 
 A slow client never holds up the others: each connection sends its own frames, always the
 newest state (a frame is built when the previous one was sent, so a slow client just gets
-fewer frames: nothing queues), and a client that accepts nothing for ``SEND_TIMEOUT_S`` is closed
-with code 1008. Clients need not send anything; whatever they send is ignored.
+fewer frames: nothing queues), and a client that accepts nothing for ``ws_send_timeout_s`` is
+closed with code 1008 (event ``client_closed``). A send blocks once the connection's bounded
+buffers are full (``ws_send_buffer_bytes``: see ``server.ws_protocol``), so such a client holds
+at most those buffers, for at most the time to fill them plus the timeout. Clients need not
+send anything; whatever they send is ignored.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
@@ -18,7 +22,7 @@ from server.runtime import Runtime
 from server.schemas import EventPublic, StateMessage, StateTask, TimingsPublic
 
 router = APIRouter()
-SEND_TIMEOUT_S = 5.0
+log = logging.getLogger(__name__)
 
 
 def state_message(rt: Runtime, *, seen_path: int, seen_event: int) -> tuple[StateMessage, bool]:
@@ -60,6 +64,7 @@ async def state_stream(ws: WebSocket, rt: RuntimeDep) -> None:
     await ws.accept()
     loop = asyncio.get_running_loop()
     period = 1.0 / rt.settings.control_rate_hz
+    timeout = rt.settings.ws_send_timeout_s
 
     async def drain() -> None:  # ends when the client goes away
         while (await ws.receive())["type"] != "websocket.disconnect":
@@ -73,9 +78,14 @@ async def state_stream(ws: WebSocket, rt: RuntimeDep) -> None:
             message, with_path = state_message(rt, seen_path=seen_path, seen_event=seen_event)
             text = message.model_dump_json(exclude=None if with_path else {"path"})
             try:
-                await asyncio.wait_for(ws.send_text(text), SEND_TIMEOUT_S)
+                await asyncio.wait_for(ws.send_text(text), timeout)
             except TimeoutError:
-                await ws.close(code=1008, reason="client too slow")
+                client = f"{ws.client.host}:{ws.client.port}" if ws.client else "?"
+                message_text = f"/ws/state client {client} read nothing for {timeout:g} s: closed (1008)"
+                log.warning(message_text)
+                rt.state.record("client_closed", message_text, {"code": 1008, "client": client})
+                # Bounded: a protocol that waits for room before the close frame would wait for ever.
+                await asyncio.wait_for(ws.close(code=1008, reason="client too slow"), timeout)
                 return
             seen_path = message.path_version
             if message.events:
@@ -85,7 +95,7 @@ async def state_stream(ws: WebSocket, rt: RuntimeDep) -> None:
             if next_t < now:  # behind (slow client or busy loop): skip ticks, do not burst
                 next_t = now
             await asyncio.wait({watcher}, timeout=next_t - now)
-    except (WebSocketDisconnect, RuntimeError, OSError):
+    except (WebSocketDisconnect, RuntimeError, OSError, TimeoutError):
         pass
     finally:
         watcher.cancel()
