@@ -38,6 +38,7 @@ from server.world import World, WorldSnapshot
 ACTIVE = ("running", "holding")
 MAX_TASK_EVENTS = 200
 KEEP_TASKS = 32
+TIMING_WINDOW = 4096  # planning times a task keeps for its median (its count and max cover all)
 START_TOLERANCE_RAD = 0.01  # a real arm must be this close to a requested q_start
 
 
@@ -84,10 +85,31 @@ class TaskEvent:
     data: dict[str, Any] | None = None
 
 
-def _summary(values: list[float]) -> dict[str, Any]:
-    if not values:
-        return {"count": 0, "median": None, "max": None}
-    return {"count": len(values), "median": float(np.median(values)), "max": float(np.max(values))}
+class Timings:
+    """Planning times [ms] of a task that may run for hours: the count and max of all, the recent window kept.
+
+    A task's session adds one per A* run or OMRM call (up to one per tick); keeping them all
+    grew without bound while a task held for long behind a person.
+    """
+
+    def __init__(self, window: int = TIMING_WINDOW):
+        self.count = 0
+        self.max: float | None = None
+        self.recent: deque[float] = deque(maxlen=window)
+
+    def extend(self, values: list[float]) -> None:
+        if not values:
+            return
+        self.count += len(values)
+        top = max(values)
+        self.max = top if self.max is None else max(self.max, top)
+        self.recent.extend(values)
+
+    def summary(self) -> dict[str, Any]:
+        """``TimingSummary``: the count and max of all, the median of the last ``window``."""
+        if not self.count:
+            return {"count": 0, "median": None, "max": None}
+        return {"count": self.count, "median": float(np.median(self.recent)), "max": self.max}
 
 
 class Task:
@@ -106,8 +128,8 @@ class Task:
         self.progress = 0.0
         self.travelled = 0.0
         self.min_clearance: float | None = None
-        self.astar_ms: list[float] = []
-        self.omrm_ms: list[float] = []
+        self.astar_ms = Timings()
+        self.omrm_ms = Timings()
         self.counts: Counter[str] = Counter()
         self.events: deque[TaskEvent] = deque(maxlen=MAX_TASK_EVENTS)
 
@@ -159,8 +181,8 @@ class Task:
                 "tool_position": self.tool.tolist(),
                 "path": None if self.path is None else self.path.tolist(),
                 "counts": dict(self.counts),
-                "astar_ms": _summary(self.astar_ms),
-                "omrm_ms": _summary(self.omrm_ms),
+                "astar_ms": self.astar_ms.summary(),
+                "omrm_ms": self.omrm_ms.summary(),
                 "min_clearance_m": self.min_clearance,
                 "events": [
                     {"kind": e.kind, "t": e.t, "detail": e.detail, "time_ms": e.time_ms, "data": e.data}
