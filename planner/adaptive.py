@@ -77,6 +77,9 @@ class AdaptiveOptions:
             long at full joint speed [s]; otherwise the next narrower one is tried (the
             narrowest is taken regardless): a far family costs more time to reach than the
             slower pass it saves.
+        return_step_rad: on the way back to the nominal solution, each waypoint's target
+            moves at most this much [rad] (largest joint) further towards it than the eq. 5
+            step would: the return rides along the path instead of stopping the arm.
         params: the ISO/TS 15066 constants; None takes the robot's ``safety:`` settings.
     """
 
@@ -84,14 +87,16 @@ class AdaptiveOptions:
     hysteresis_m: float = 0.05
     min_speed_scale: float = 0.02
     creep_speed_mps: float = 0.05
-    hold_s: float = 0.5
+    hold_s: float = 0.2
     pick_speed_mps: float = 0.25
-    pick_motion_s: float = 0.8
+    pick_motion_s: float = 0.5
+    return_step_rad: float = 0.05
     params: SeparationParams | None = None
 
     def __post_init__(self) -> None:
         for name in (
-            "horizon_s", "hysteresis_m", "min_speed_scale", "creep_speed_mps", "hold_s", "pick_speed_mps", "pick_motion_s",
+            "horizon_s", "hysteresis_m", "min_speed_scale", "creep_speed_mps", "hold_s",
+            "pick_speed_mps", "pick_motion_s", "return_step_rad",
         ):  # fmt: skip
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:

@@ -300,6 +300,7 @@ class Session:
         self.occupied: np.ndarray | None = None
         self.t = 0.0
         self.hold_reason: str | None = None
+        self._was_holding = False  # the arm held at the end of the previous tick
         self.verified_key: tuple | None = None  # the world the current joint targets were checked in
         self.adaptive = options.mode == "adaptive"
         self.separation = (
@@ -314,6 +315,7 @@ class Session:
         # never reconfigured) and whether the arm is in another configuration family now.
         self.q_nominal = self.q.copy()
         self.reconfigured = False
+        self.returning = False  # on the way back to the nominal family
         self.reconfigurations_avoided = 0
         self.returns_deferred = 0
         self._held: dict[str, list[tuple[float, float]]] = {}  # id -> [(t, S_static)] of the last hold_s
@@ -420,23 +422,33 @@ class Session:
             band = self.o.adaptive.hysteresis_m
             if self.reconfigured:
                 keep, d0 = self._keep_distance(obstacles)
-                if self._free(q_nom, obstacles, d_s + band) and self._motion_free(
-                    self.q, q_nom, obstacles, keep
-                ):
-                    # Clear of the trigger by the whole band: back to the nominal family.
-                    self.q_nominal = q_nom
-                    self.targets = [q_nom]
-                    self.reconfigured = False
-                    self._emit(
-                        "return",
-                        t,
-                        f"nominal configuration clear by {band * 100:.0f} cm more than required at waypoint {self.k}",
-                        q_old=self.q.tolist(),
-                        q_new=q_nom.tolist(),
-                    )
-                    return True
-                if self._free(q_nom, obstacles):
+                if self._free(q_nom, obstacles, d_s + band):
+                    # Clear of the trigger by the whole band: head back to the nominal family,
+                    # at most return_step_rad of extra joint motion per waypoint, so the return
+                    # rides along the path instead of stopping it; every blend reaches x_k and
+                    # is checked like any step.
+                    q_ik = self._ik_step(x)
+                    gap = q_nom - q_ik
+                    m = float(np.max(np.abs(gap)))
+                    step = self.o.adaptive.return_step_rad
+                    q_back = q_nom if m <= step else self._ik_step(x, q_ik + gap * (step / m))
+                    if self._step_ok(q_back, obstacles, keep, d0):
+                        if not self.returning:
+                            self._emit(
+                                "return",
+                                t,
+                                f"nominal configuration clear by {band * 100:.0f} cm more than required at waypoint {self.k}",
+                                q_old=self.q.tolist(),
+                                q_nominal=q_nom.tolist(),
+                            )
+                        self.returning = m > step
+                        self.reconfigured = self.returning
+                        self.q_nominal = q_nom
+                        self.targets = [q_back]
+                        return True
+                elif self._free(q_nom, obstacles):
                     self.returns_deferred += 1  # free, but inside the band: stay (no chatter)
+                self.returning = False
             q_ik = self._ik_step(x)
             keep, d0 = self._keep_distance(obstacles)
             if self._step_ok(q_ik, obstacles, keep, d0):
@@ -471,7 +483,7 @@ class Session:
         self.omrm_ms.append(ms)
         if res.ok and res.q is not None:
             self.targets = [res.q]
-            self.reconfigured = True
+            self.reconfigured, self.returning = True, False
             self._emit(
                 "reconfigure",
                 t,
@@ -495,7 +507,7 @@ class Session:
         ms = (time.perf_counter() - t0) * 1e3
         if fb.ok and fb.path is not None and len(fb.path) > 1:
             self.targets = [np.asarray(p, dtype=float) for p in fb.path[1:]]
-            self.reconfigured = True
+            self.reconfigured, self.returning = True, False
             self._emit("fallback", t, f"OMRM: {res.reason}; RRT-Connect path of {len(fb.path)} states", ms)
             return True
         self._hold(
@@ -516,7 +528,10 @@ class Session:
         return change <= self.o.max_joint_speed * self.o.adaptive.pick_motion_s
 
     def _hold(self, t: float, reason: str) -> None:
-        if self.state != "holding" or self.hold_reason != reason:
+        """Hold still. One ``hold`` event per protective stop (and per change of its cause:
+        the text before the first colon), not one per tick of it."""
+        cause = reason.split(":", 1)[0]
+        if not self._was_holding or self.hold_reason is None or self.hold_reason.split(":", 1)[0] != cause:
             self._emit("hold", t, reason)
         self.state = "holding"
         self.hold_reason = reason
@@ -558,6 +573,7 @@ class Session:
         else:
             obstacles, obstacle_list = world, list(world.obstacles)
         was_holding = self.state == "holding"
+        self._was_holding = was_holding
         self.state = "running"
 
         occ = astar.occupancy(self.p.grid, obstacle_list, self.p.inflation(self.o))

@@ -3,7 +3,8 @@
 For each scenario and mode: goal reached, contacts and safety-distance violations (the
 independent FCL pass), ISO/TS 15066 separation violations, reconfigurations, re-plans,
 fallbacks, holds, time to goal, and the planner's A*/OMRM medians. The markdown table is the
-README's paper-vs-adaptive comparison.
+README's paper-vs-adaptive comparison; ``targets`` checks issue 8's targets on the hovering and
+passing scenarios (adaptive reconfigurations <= 0.7 x paper's, time to goal <= 1.2 x paper's).
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ COLUMNS = (
     "separation_violations",
     "min_separation_m",
     "reconfigurations",
+    "reconfigurations_avoided",
+    "returns",
     "replans",
     "fallbacks",
     "holds",
@@ -30,6 +33,30 @@ COLUMNS = (
     "astar_ms_median",
     "omrm_ms_median",
 )
+
+
+TARGET_SCENARIOS = ("hover-near-path", "walk-past")
+"""The hovering and passing scenarios issue 8's reconfiguration and time targets are judged on."""
+
+
+def targets(results: dict[str, dict[str, dict]]) -> dict[str, dict]:
+    """Issue 8's targets per hovering/passing scenario: ratios adaptive / paper and verdicts."""
+    out = {}
+    for name in TARGET_SCENARIOS:
+        if name not in results:
+            continue
+        p, a = results[name]["paper"], results[name]["adaptive"]
+        reconf = a["reconfigurations"] / p["reconfigurations"] if p["reconfigurations"] else None
+        pt, at = p["time_to_goal_s"], a["time_to_goal_s"]
+        time_ratio = at / pt if pt and at else None
+        out[name] = {
+            "reconfigurations_ratio": reconf,
+            "reconfigurations_met": reconf is not None and reconf <= 0.7,
+            "time_ratio": time_ratio,
+            "time_met": time_ratio is not None and time_ratio <= 1.2,
+            "separation_violations": a["separation_violations"],
+        }
+    return out
 
 
 def _fmt(v: object) -> str:
@@ -76,6 +103,11 @@ def run(quick: bool = False, markdown: str | None = None) -> dict:
     }
     return {
         "suite": "scenarios",
-        "metrics": {"totals": totals, "scenarios": results, "wall_s": time.perf_counter() - t0},
+        "metrics": {
+            "totals": totals,
+            "targets": targets(results),
+            "scenarios": results,
+            "wall_s": time.perf_counter() - t0,
+        },
         "markdown": text,
     }

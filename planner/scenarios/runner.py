@@ -91,6 +91,9 @@ def run_scenario(
         "min_required_separation_m": sep.min_required_separation_m,
         "min_separation_margin_m": sep.min_margin_m,
         "slowed_ticks": result.slowed_ticks,
+        "reconfigurations_avoided": result.reconfigurations_avoided,
+        "returns": result.count("return"),
+        "returns_deferred": result.returns_deferred,
     }
     return summary, result
 
