@@ -52,7 +52,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise
         accepted = inspect.signature(module.run).parameters
         kwargs: dict[str, Any] = {"quick": args.quick}
-        for name in ("runs", "markdown"):
+        for name in ("runs", "markdown", "soak", "rate"):
             if getattr(args, name) is not None and name in accepted:
                 kwargs[name] = getattr(args, name)
         results[suite] = module.run(**kwargs)
@@ -107,6 +107,20 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--markdown", default=None, help="(compare) write the markdown table here")
     bench.add_argument("--runs", type=int, default=None, help="(compare) runs per scenario")
     bench.add_argument("--quick", action="store_true", help="fewer repetitions (smoke runs)")
+    bench.add_argument(
+        "--soak",
+        type=float,
+        default=None,
+        metavar="MINUTES",
+        help="(reliability) instead of the suite, its load for MINUTES, sampling the service's RSS",
+    )
+    bench.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="(reliability) requests/s per client of the open-loop phase (default 5; 0: skip it)",
+    )
     bench.set_defaults(func=_cmd_bench)
 
     sc = sub.add_parser("scenario", help="list or run the shipped scenarios")
