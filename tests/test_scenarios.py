@@ -17,6 +17,8 @@ SHIPPED = scenario_names()
 
 def test_the_papers_scenarios_ship():
     assert {f"paper-sim-{i}" for i in range(1, 6)} | {"experiment-a", "experiment-b"} <= set(SHIPPED)
+    # Issue 8's hovering, reaching-in and passing scenarios.
+    assert {"hover-near-path", "reach-in-withdraw", "walk-past"} <= set(SHIPPED)
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -140,10 +142,10 @@ def test_cli_lists_and_runs_a_scenario(tmp_path, capsys, default_db):
 PAPER_SIMS = [f"paper-sim-{i}" for i in range(1, 6)]
 
 
-@pytest.mark.parametrize("name", [*PAPER_SIMS, "hover-near-path"])
+@pytest.mark.parametrize("name", SHIPPED)
 def test_adaptive_mode_keeps_the_protective_distance(name, default_db):
-    """Adaptive mode: no contact, and no moving tick closer than S_p to a person (or than the
-    safety distance to an object), by the independent check."""
+    """Adaptive mode, every shipped scenario: no contact, and no moving tick closer than S_p
+    to a person (or than the safety distance to an object), by the independent check."""
     summary, _ = run_scenario(load_scenario(name), default_db, mode="adaptive")
     assert summary["reached_goal"]
     assert summary["collisions"] == 0

@@ -5,11 +5,11 @@ description: |
   with its gripper pointing down.
   What it models: the person's body is a vertical capsule (radius 0.17 m, 1.04 m tall, from
   just below the table top to head height) walking in -y along the line x = 0.645 m, z = 0.45 m
-  from y = 0.25 m at t = 0 to y = -3 m. The line passes about 1 cm outside the wrist and
-  gripper of the arm's start configuration (the arm reaches to x = 0.465 m there): near the
-  arm, never into it, wherever the arm stops along its path. The person is closest to the
-  arm at t = 0.25 s and walks away from it (and from the arm's path, which runs in +y) from
-  then on.
+  from y = 0.25 m at t = 0 to y = -3 m. The body passes 9 mm outside the wrist and gripper
+  of the arm's start configuration (the arm reaches to x = 0.465 m there) and at least 2.5 mm
+  outside every configuration of the arm's nominal path (capsule model): near the arm, never
+  into it, wherever the arm stops along that path. The person is closest to the arm at
+  t = 0.25 s and walks away from it (and from the arm's path, which runs in +y) from then on.
 robot: ur5e
 start_q: [2.7586, -1.7826, 1.8556, -1.7435, -1.83, 0.0]
 goal: [0.42, 0.40, 0.30]

@@ -1,0 +1,172 @@
+"""The adaptive mode's hysteresis and speed scaling (planner/adaptive.py, planner/hybrid.py).
+
+Issue 8, items 3 and 4: once reconfigured the arm stays in its configuration family while that
+is safe, a person whose required separation flickers (a hovering hand's tremor) or who moves
+away does not set off reconfigurations, and between S_p and S_p + margin the arm slows down
+instead, recovering its speed as soon as the margin allows.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner import collision
+from planner.hybrid import HybridOptions, HybridPlanner, Session
+from planner.obstacles import make_obstacle
+from planner.scenarios import load_scenario
+from planner.scenarios.runner import run_scenario
+from planner.scenarios.schema import Jitter, Scenario
+
+START_Q = np.array([2.7586, -1.7826, 1.8556, -1.7435, -1.83, 0.0])  # tool at (0.42, -0.10, 0.30)
+GOAL = np.array([0.42, 0.40, 0.30])
+DT = 0.02
+
+
+@pytest.fixture(scope="module")
+def planner(default_db):
+    return HybridPlanner(default_db.robot, default_db, options=HybridOptions(mode="adaptive"))
+
+
+@pytest.fixture(scope="module")
+def runs(default_db):
+    """Both modes of the hovering and the passing scenario, run once for the module."""
+    out = {}
+    for name in ("hover-near-path", "walk-past"):
+        scenario = load_scenario(name)
+        out[name] = {m: run_scenario(scenario, default_db, mode=m) for m in ("paper", "adaptive")}
+    return out
+
+
+def _beside_the_gripper(planner: HybridPlanner, gap: float, radius: float) -> np.ndarray:
+    """A sphere centre ``gap`` [m] (surface to surface) beside the gripper (the last capsule)
+    of START_Q, in +x from the top of its axis."""
+    segs = collision.segments(planner.robot, START_Q)[0]
+    k = len(segs) - 1
+    top = segs[k, 0]
+    return top + np.array([planner.robot.capsule_radius[k] + radius + gap, 0.0, 0.0])
+
+
+def _run(session: Session, world_at, ticks: int) -> list:
+    events = []
+    for i in range(ticks):
+        r = session.step(world_at(i), DT, t=(i + 1) * DT)
+        events += list(r.events)
+        if r.state == "goal_reached":
+            break
+    return events
+
+
+def test_hovering_hand_reconfigures_less_than_paper_mode(runs):
+    """Target: adaptive reconfigurations <= 0.7 x paper mode's on the hovering scenario, and
+    the scenario does exercise the paper's limitation (paper mode re-plans repeatedly)."""
+    paper, adaptive = (runs["hover-near-path"][m][0] for m in ("paper", "adaptive"))
+    assert paper["reconfigurations"] >= 5, paper["reconfigurations"]
+    assert adaptive["reconfigurations"] <= 0.7 * paper["reconfigurations"], (paper, adaptive)
+    assert adaptive["separation_violations"] == 0 and adaptive["collisions"] == 0
+    # The band absorbed triggers a single threshold would have turned into reconfigurations.
+    assert adaptive["reconfigurations_avoided"] >= 1
+
+
+def test_a_person_walking_away_triggers_no_reconfiguration(runs):
+    """walk-past: paper mode reconfigures while the person slides past; adaptive mode, which
+    sees the person moving away (after t = 0.25 s), never does."""
+    paper, _ = runs["walk-past"]["paper"]
+    adaptive, result = runs["walk-past"]["adaptive"]
+    assert paper["reconfigurations"] >= 2
+    assert result.count("reconfigure") == 0, [e.detail for e in result.events if e.kind == "reconfigure"]
+    assert adaptive["collisions"] == 0 and adaptive["separation_violations"] == 0
+    assert adaptive["reached_goal"]
+
+
+@pytest.mark.parametrize("name", ["hover-near-path", "walk-past"])
+def test_scenario_metrics_report_the_hysteresis(runs, name):
+    summary, result = runs[name]["adaptive"]
+    for key in ("reconfigurations_avoided", "returns", "returns_deferred", "slowed_ticks"):
+        assert isinstance(summary[key], int) and summary[key] >= 0
+    assert summary["returns"] == result.count("return")
+
+
+def test_moving_away_is_ignored_and_moving_closer_is_not(planner):
+    """A person 6 cm beside the gripper (beyond S_static + creep room + d_s = 5.1 cm when not
+    approaching): walking away at 1 m/s sets nothing off; the same
+    person walking in makes the arm stop or slow (so the first half can fail)."""
+    centre = _beside_the_gripper(planner, 0.06, 0.08)
+
+    def person(v: float):
+        def world(i: int):
+            p = centre + np.array([v * i * DT, 0.0, 0.0])
+            return [make_obstacle("p", "sphere", p, radius=0.08, velocity=[v, 0.0, 0.0], role="person")]
+
+        return world
+
+    away = _run(planner.session(START_Q, GOAL), person(1.0), 30)
+    assert not [e for e in away if e.kind in ("reconfigure", "fallback", "hold")], [e.kind for e in away]
+    towards = _run(planner.session(START_Q, GOAL), person(-1.0), 3)
+    assert any(e.kind in ("hold", "reconfigure", "fallback", "slow") for e in towards)
+
+
+DRIFTING_HAND = {
+    # hover-near-path as it shipped before 2026-12: the hand drifts 3.6 cm back and forth once
+    # a second, so its approach speed (and S_h with it) jumps at every reversal. Adaptive mode
+    # reconfigured there once per control tick (32 times) while the grown requirement stood
+    # inside the arm's current configuration.
+    "name": "drifting-hand",
+    "start_q": START_Q.tolist(),
+    "goal": GOAL.tolist(),
+    "max_duration_s": 20,
+    "obstacles": [
+        {
+            "id": "hand",
+            "kind": "sphere",
+            "role": "person",
+            "radius": 0.06,
+            "keyframes": [
+                {"t": float(t), "position": [0.50, 0.16, 0.56] if t % 2 == 0 else [0.50, 0.19, 0.54]}
+                for t in range(6)
+            ],
+        }
+    ],
+}
+
+
+def test_a_jumping_requirement_does_not_reconfigure_every_tick(default_db):
+    """When the person's approach speed jumps so that the required separation reaches the
+    configuration the arm already has, the arm goes on (slowed, coming no closer) instead of
+    reconfiguring at every new frame."""
+    summary, result = run_scenario(Scenario.model_validate(DRIFTING_HAND), default_db, mode="adaptive")
+    assert summary["reached_goal"] and summary["separation_violations"] == 0
+    times = [round(e.t, 2) for e in result.events if e.kind == "reconfigure"]
+    assert len(times) <= 5, times
+    assert summary["reconfigurations_avoided"] >= 1
+
+
+def test_speed_scales_down_near_a_person_and_recovers_at_once(planner):
+    """Between S_p and S_p + margin the tick's motion is scaled (not held); the tick after the
+    person leaves, the arm is back at full speed."""
+    centre = _beside_the_gripper(planner, 0.12, 0.06)
+    hand = [make_obstacle("hand", "sphere", centre, radius=0.06, role="person")]
+    session = planner.session(START_Q, GOAL)
+    scales = [session.step(hand, DT, t=(i + 1) * DT).speed_scale for i in range(5)]
+    assert 0.0 < min(scales) < 1.0 and session.state == "running"
+    assert session.step([], DT, t=6 * DT).speed_scale == 1.0
+
+
+def test_jitter_is_seeded_bounded_and_its_velocity_is_the_slope():
+    j = Jitter(amplitude_m=0.002, period_s=0.05, seed=3)
+    ts = np.linspace(0.0, 3.0, 301)
+    offsets = np.array([j.offset(t)[0] for t in ts])
+    assert np.all(np.abs(offsets) <= 0.002 + 1e-12)
+    np.testing.assert_array_equal(
+        offsets, np.array([Jitter(amplitude_m=0.002, period_s=0.05, seed=3).offset(t)[0] for t in ts])
+    )
+    assert not np.array_equal(
+        offsets, np.array([Jitter(amplitude_m=0.002, period_s=0.05, seed=4).offset(t)[0] for t in ts])
+    )
+    t, h = 1.012, 1e-6  # inside one 50 ms segment: the velocity is the finite difference
+    (a, v), (b, _) = j.offset(t), j.offset(t + h)
+    np.testing.assert_allclose((b - a) / h, v, rtol=1e-6, atol=1e-9)
+    # Far times do not change earlier offsets (one seeded sequence, read in blocks).
+    assert np.array_equal(j.offset(0.3)[0], Jitter(amplitude_m=0.002, period_s=0.05, seed=3).offset(0.3)[0])
+    j.offset(500.0)
+    assert np.array_equal(j.offset(0.3)[0], offsets[30])
