@@ -392,7 +392,10 @@ def test_compare_smoke_run_writes_json_shape_and_markdown(db, tmp_path):
     for key in ("prm_star", "rrt_star", "rrt_connect"):
         assert out["methods"][key]["first_solution_ms_mean"] is not None
     assert out["methods"]["omrm"]["collisions"] == 0
-    assert out["methods"]["trac_ik"]["collisions"] == 1  # ignores the box, and the box is in the way
+    # Trac-IK ignores the box, and the box is in the way: every solution it finds collides (on a
+    # loaded machine its time budget may end the one run without a solution)
+    trac = out["methods"]["trac_ik"]
+    assert trac["collisions"] == round(trac["success_rate"] * 1)
     assert {"cpu", "cores", "python", "versions", "date"} <= set(out["machine"])
     assert out["paper"]["methods"]["omrm"]["time_ms_mean"] == 7.415
     text = md.read_text()

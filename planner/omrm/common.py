@@ -1,0 +1,133 @@
+"""What both OMRM searches share: input validation, FCL scratch, timings, results and the start's state."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from planner.collision import FREE, FclChecker, ObstacleSet, clearance_state
+from planner.errors import InvalidInput, StartInCollision
+from planner.robot import RobotModel
+
+from .options import STAGES, CandidateSource, OMRMOptions, OMRMResult
+
+# --- validation and scratch -------------------------------------------------------------
+
+_LOCAL = threading.local()
+
+
+def default_checker(robot: RobotModel) -> FclChecker:
+    """A per-thread cached :class:`FclChecker` for ``robot``."""
+    cache = getattr(_LOCAL, "checkers", None)
+    if cache is None:
+        cache = _LOCAL.checkers = {}
+    ch = cache.get(id(robot))
+    if ch is None or ch.robot is not robot:
+        ch = cache[id(robot)] = FclChecker(robot)
+    return ch
+
+
+def _as_joint_vector(q: object, n: int) -> np.ndarray:
+    try:
+        arr = np.asarray(q, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInput(f"q_current must be a ({n},) vector of joint angles [rad]; got {q!r}") from exc
+    if arr.shape != (n,):
+        raise InvalidInput(f"q_current must have shape ({n},) [rad]; got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise InvalidInput(f"q_current must be finite (no NaN or inf); got {arr.tolist()}")
+    return np.ascontiguousarray(arr)
+
+
+def _as_target(x: object) -> np.ndarray:
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInput(f"target must be a (3,) position [m]; got {x!r}") from exc
+    if arr.shape != (3,):
+        raise InvalidInput(f"target must have shape (3,) [m]; got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise InvalidInput(f"target must be finite (no NaN or inf); got {arr.tolist()}")
+    return np.ascontiguousarray(arr)
+
+
+# --- the algorithm ------------------------------------------------------------------------
+
+
+def _timings() -> dict[str, float]:
+    return dict.fromkeys(STAGES, 0.0)
+
+
+def _result(
+    ok: bool,
+    q: np.ndarray | None,
+    q_cur: np.ndarray,
+    error: float,
+    candidates: int,
+    checked: int,
+    timings: dict[str, float],
+    t0: float,
+    **extra: Any,
+) -> OMRMResult:
+    if q is not None:
+        q = np.array(q, dtype=float)
+        q.setflags(write=False)
+        d = (q - q_cur).tolist()
+        rmse = math.hypot(*d) / math.sqrt(len(d))
+        mean_abs = sum(map(abs, d)) / len(d)
+    else:
+        rmse = mean_abs = math.nan
+    out = OMRMResult(ok, q, rmse, mean_abs, error, candidates, checked, timings, **extra)
+    timings["total"] = (time.perf_counter() - t0) * 1e3  # the result's construction included
+    return out
+
+
+def _prepare(
+    db: CandidateSource, q_current: object, target: object, obstacles: object, options: OMRMOptions
+) -> tuple[RobotModel, np.ndarray, np.ndarray, ObstacleSet]:
+    if not isinstance(options, OMRMOptions):
+        raise InvalidInput(f"options must be an OMRMOptions, got {type(options).__name__}")
+    robot = db.robot
+    q_cur = _as_joint_vector(q_current, robot.n_joints)
+    x = _as_target(target)
+    ob = ObstacleSet.from_obstacles(obstacles)  # type: ignore[arg-type]
+    return robot, q_cur, x, ob
+
+
+def _verify_start(checker: FclChecker, q_cur: np.ndarray, ob: ObstacleSet, d_s: float) -> None:
+    if not checker.is_free(q_cur, ob, d_s):
+        d = checker.distance(q_cur, ob)
+        raise StartInCollision(
+            f"the current configuration collides (FCL distance {d:.4f} m, safety distance {d_s} m, "
+            "or a self/plane collision); move it clear before asking for a reconfiguration"
+        )
+
+
+def _transition_safety(
+    robot: RobotModel, q_cur: np.ndarray, ob: ObstacleSet, d_s: float
+) -> tuple[float, str | None]:
+    """Safety distance the transition must keep, or a reason why no transition can be free.
+
+    A transition may not come closer than d_s, or than the start already is when an obstacle
+    (a person) came closer than d_s to the current configuration: moving away is allowed,
+    moving closer is not. The start's clearance is layer (a)'s lower bound (exact for
+    spheres and capsules, within 1e-8 m for boxes and cylinders), less 1 mm. A start in
+    contact, below the table or self-colliding has no free transition.
+    """
+    status, touching, d0 = clearance_state(robot, q_cur, ob, d_s)
+    if status == FREE:
+        return d_s, None
+    if touching:
+        return 0.0, "the current configuration collides with itself or the mounting plane"
+    if d0 >= d_s:
+        return d_s, None
+    if d0 <= 1e-3:
+        return 0.0, (
+            f"the current configuration touches an obstacle (clearance {d0:.4f} m), so no "
+            "transition from it is free; use the fallback planner"
+        )
+    return d0 - 1e-3, None

@@ -1,0 +1,161 @@
+"""OMRM's options, its result and what it needs from a configuration database (see :mod:`planner.omrm`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from planner.collision import check_safety
+from planner.errors import InvalidInput
+from planner.robot import RobotModel
+
+STAGES = ("lookup", "rmse", "rank", "collision", "refine", "transition", "total")
+PRECISION_M = 1e-3  # [m] a refined answer's tool position error is below this
+
+
+class CandidateSource(Protocol):
+    """What OMRM needs from a configuration database (see planner.database)."""
+
+    @property
+    def robot(self) -> RobotModel: ...
+
+    def query(self, position: object) -> Any: ...
+
+
+def _positive_int_or_none(name: str, value: object, minimum: int) -> None:
+    if value is not None and (not isinstance(value, int | np.integer) or value < minimum):
+        raise InvalidInput(f"{name} must be None or an integer >= {minimum}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class OMRMOptions:
+    """Options of :func:`reconfigure` (all validated on construction).
+
+    Attributes:
+        safety_distance: d_s [m] >= 0; a capsule closer than this to an obstacle collides.
+        refine: collision-aware refinement of the picked candidate's tool position.
+        transition_check: check the joint motion from the current configuration.
+        cone_axis: (3,) direction in the base frame, or None for no orientation cone.
+        cone_angle_rad: half angle [rad] in [0, pi] of the cone about ``cone_axis``.
+        batch: how many ranks the first (fused RMSE) pass selects; the rest of the ranking
+            is bucketed when the walk goes past them.
+        refine_tol_m: refinement stops below this tool position error [m].
+        refine_iters: at most this many refinement steps.
+        refine_damping: damping lambda [m] of the least-squares steps.
+        refine_lookahead: when a collision-free candidate (with a free transition) cannot
+            be refined below 1 mm, at most this many further collision-free candidates are
+            tried before it is returned unrefined (``refined=False``).
+        max_step_m: largest motion [m] of any capsule point between transition checks.
+        verify_start: raise StartInCollision when the current configuration collides.
+        max_transitions: give up (ok=False, "use the fallback planner") after this many
+            collision-free candidates whose direct transition collides (None: no limit). A
+            candidate whose straight joint motion sweeps through the obstacle is usually
+            followed by ones that need even larger motions; this bounds the latency.
+        transition_budget: give up once the transition walks of one query have spent this
+            many samples (layer (a) samples; one decided by FCL counts
+            ``planner.collision.FCL_SAMPLE_COST``); None: no limit.
+        screen_budget: give up after screening this many ranked candidates (None: all C).
+        coarse_samples: evenly spread samples of a candidate's transition checked before
+            anything else is done with it (refinement, the full walk): a candidate whose
+            transition certainly collides at one of them is skipped at once.
+        require_refined: skip candidates that cannot be refined below 1 mm (with a free
+            end and transition) instead of ever returning one unrefined.
+        fcl_all_pairs: ask FCL about every capsule-obstacle pair of every candidate layer
+            (a) does not prove colliding, not only the pairs it left open. Same answers
+            (FCL's GJK distance is never below the true one, and a proved pair has
+            lb >= d_s + 10 um); slower.
+    """
+
+    safety_distance: float = 0.02
+    refine: bool = True
+    transition_check: bool = True
+    cone_axis: tuple[float, float, float] | None = None
+    cone_angle_rad: float | None = None
+    batch: int = 16
+    refine_tol_m: float = 1e-4
+    refine_iters: int = 20
+    refine_damping: float = 1e-3
+    refine_lookahead: int = 4
+    max_step_m: float = 0.01
+    verify_start: bool = False
+    max_transitions: int | None = 16
+    transition_budget: int | None = 4000
+    screen_budget: int | None = None
+    coarse_samples: int = 12
+    fcl_all_pairs: bool = False
+    require_refined: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "safety_distance", check_safety(self.safety_distance))
+        if not isinstance(self.batch, int | np.integer) or self.batch < 1:
+            raise InvalidInput(f"batch must be an integer >= 1, got {self.batch!r}")
+        if (self.cone_axis is None) != (self.cone_angle_rad is None):
+            raise InvalidInput("cone_axis and cone_angle_rad must be given together (or neither)")
+        if self.cone_axis is not None:
+            axis = np.asarray(self.cone_axis, dtype=float).reshape(-1)
+            if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
+                raise InvalidInput(f"cone_axis must be a finite non-zero 3-vector, got {self.cone_axis!r}")
+            object.__setattr__(self, "cone_axis", tuple(float(v) for v in axis / np.linalg.norm(axis)))
+            angle = float(self.cone_angle_rad)  # type: ignore[arg-type]
+            if not math.isfinite(angle) or not 0.0 <= angle <= math.pi:
+                raise InvalidInput(f"cone_angle_rad must be in [0, pi], got {self.cone_angle_rad!r}")
+            object.__setattr__(self, "cone_angle_rad", angle)
+        for name in ("refine_tol_m", "refine_damping", "max_step_m"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v) or v <= 0.0:
+                raise InvalidInput(f"{name} must be a finite number > 0, got {getattr(self, name)!r}")
+        _positive_int_or_none("max_transitions", self.max_transitions, 0)
+        _positive_int_or_none("transition_budget", self.transition_budget, 1)
+        _positive_int_or_none("screen_budget", self.screen_budget, 1)
+        if not isinstance(self.coarse_samples, int | np.integer) or self.coarse_samples < 1:
+            raise InvalidInput(f"coarse_samples must be an integer >= 1, got {self.coarse_samples!r}")
+        if self.require_refined and not self.refine:
+            raise InvalidInput("require_refined needs refine=True")
+        for name in ("refine_iters", "refine_lookahead"):
+            v = getattr(self, name)
+            if not isinstance(v, int | np.integer) or v < 0:
+                raise InvalidInput(f"{name} must be an integer >= 0, got {v!r}")
+
+
+_DEFAULT_OPTIONS = OMRMOptions()
+
+
+@dataclass(frozen=True, eq=False)
+class OMRMResult:
+    """Outcome of one reconfiguration; ``ok=False`` means no alternative configuration.
+
+    Attributes:
+        ok: a configuration was found.
+        q: (6,) [rad] the configuration theta*_k, or None.
+        joint_change_rmse: RMSE [rad] over the six joints between ``q`` and the current one.
+        joint_change_mean_abs: mean absolute joint change [rad].
+        position_error: |F(q) - target| [m].
+        candidates: C, the number of database candidates for the target.
+        checked: how many ranked candidates were screened (the answer included).
+        timings_ms: per stage (lookup, rmse, rank, collision, refine, transition, total) [ms].
+        reason: why ``ok`` is False (None otherwise).
+        rank: 0-based position of the answer in the RMSE ranking, or None.
+        refined: the answer is refined (error < ``PRECISION_M``). False with refinement on
+            means the last resort: no candidate tried could be refined.
+        fcl_checks: configurations FCL was asked about (transition samples included).
+        transitions_skipped: FCL-free candidates skipped because their transition collides.
+        transition_samples: transition walk work spent (see ``OMRMOptions.transition_budget``).
+    """
+
+    ok: bool
+    q: np.ndarray | None
+    joint_change_rmse: float
+    joint_change_mean_abs: float
+    position_error: float
+    candidates: int
+    checked: int
+    timings_ms: dict[str, float]
+    reason: str | None = None
+    rank: int | None = None
+    refined: bool = False
+    fcl_checks: int = 0
+    transitions_skipped: int = 0
+    transition_samples: int = 0
