@@ -33,12 +33,12 @@ recomputed every control tick:
   hover-near-path): without the hold the grown obstacles breathe at the frame rate and a
   configuration near the threshold passes and fails by turns.
 - **Hysteresis** (:mod:`planner.hybrid`). A reconfiguration picks its configuration with
-  room to move at ``pick_speed_mps`` past the person (else with ``hysteresis_m`` more
-  clearance than the trigger requires, else at the trigger), so the arm stays in the new
-  configuration family while it remains safe; it returns to the nominal tracking solution
-  only when that is clear by ``hysteresis_m`` more than required. A configuration the
-  required separation grew under (a person's approach speed rose) keeps moving as long as
-  its motion comes no closer, under the speed limit, instead of reconfiguring.
+  ``hysteresis_m`` more clearance than the trigger requires (else at the trigger), so the
+  arm stays in the new configuration family while it remains safe; it returns to the
+  nominal tracking solution only when that is clear by ``hysteresis_m`` more than required,
+  at most ``return_step_rad`` further per waypoint. A configuration the required separation
+  grew under (a person's approach speed rose) keeps moving as long as its motion comes no
+  closer, under the speed limit, instead of reconfiguring.
 """
 
 from __future__ import annotations
@@ -70,13 +70,6 @@ class AdaptiveOptions:
             so a configuration the planner accepts never forces a protective stop by itself.
         hold_s: the checks use each person's largest speed-independent separation of the
             last ``hold_s`` [s] (0: the current one).
-        pick_speed_mps: a reconfiguration first looks for a configuration that leaves room
-            to move at this speed [m/s] past the person, ``pick_speed_mps (T_r + T_s / 2 + dt)``
-            beyond the trigger (0: only ``hysteresis_m``).
-        pick_motion_s: a wider pick is taken only when its joint motion lasts at most this
-            long at full joint speed [s]; otherwise the next narrower one is tried (the
-            narrowest is taken regardless): a far family costs more time to reach than the
-            slower pass it saves.
         return_step_rad: on the way back to the nominal solution, each waypoint's target
             moves at most this much [rad] (largest joint) further towards it than the eq. 5
             step would: the return rides along the path instead of stopping the arm.
@@ -88,15 +81,13 @@ class AdaptiveOptions:
     min_speed_scale: float = 0.02
     creep_speed_mps: float = 0.05
     hold_s: float = 0.2
-    pick_speed_mps: float = 0.25
-    pick_motion_s: float = 0.5
     return_step_rad: float = 0.05
     params: SeparationParams | None = None
 
     def __post_init__(self) -> None:
         for name in (
             "horizon_s", "hysteresis_m", "min_speed_scale", "creep_speed_mps", "hold_s",
-            "pick_speed_mps", "pick_motion_s", "return_step_rad",
+            "return_step_rad",
         ):  # fmt: skip
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
@@ -125,13 +116,6 @@ class SafetyView:
     clearance: np.ndarray
     speed_limit: float
     planning_static: np.ndarray
-
-
-def pick_margin(params: SeparationParams, options: AdaptiveOptions, dt: float) -> float:
-    """Clearance [m] beyond the trigger that lets the arm move at ``pick_speed_mps`` (the
-    trigger already leaves room for ``creep_speed_mps``)."""
-    per_speed = params.reaction_time_s + params.stopping_time_s / 2.0 + dt
-    return max(options.pick_speed_mps - options.creep_speed_mps, 0.0) * per_speed
 
 
 def separation_params(robot: RobotModel, options: AdaptiveOptions, floor_m: float) -> SeparationParams:

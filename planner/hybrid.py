@@ -310,7 +310,6 @@ class Session:
         )
         self.slowed_ticks = 0
         self.speed_scale = 1.0
-        self._dt = 0.02  # the last control period [s]
         # Hysteresis (adaptive mode): the nominal tracking solution (eq. 5 steps from the start,
         # never reconfigured) and whether the arm is in another configuration family now.
         self.q_nominal = self.q.copy()
@@ -466,17 +465,15 @@ class Session:
                 return True
         t0 = time.perf_counter()
         res = None
-        if self.adaptive:
-            # Pick with more clearance than the trigger needs, so the new family stays safe:
-            # room to pass the person at speed if the database has it, else the band.
-            assert self.separation is not None
-            margins = self._pick_margins()
-            for i, margin in enumerate(margins):
-                wide = replace(self.o.omrm, safety_distance=self.o.omrm.safety_distance + margin)
-                res = omrm.reconfigure(self.p.database, self.q, x, obstacles, wide, checker=self.checker)
-                last = i == len(margins) - 1
-                if res.ok and res.q is not None and (last or self._quick(res.q)):
-                    break
+        if self.adaptive and self.o.adaptive.hysteresis_m > 0:
+            # Pick with more clearance than the trigger needs, so the new family stays safe.
+            # (Trying a wider pick first, with room to pass the person at full speed, changed
+            # nothing on the shipped scenarios: such candidates are far away in joint space,
+            # and reaching them costs more than the slower pass; it only tripled OMRM's time.)
+            wide = replace(
+                self.o.omrm, safety_distance=self.o.omrm.safety_distance + self.o.adaptive.hysteresis_m
+            )
+            res = omrm.reconfigure(self.p.database, self.q, x, obstacles, wide, checker=self.checker)
         if res is None or not res.ok:
             res = omrm.reconfigure(self.p.database, self.q, x, obstacles, self.o.omrm, checker=self.checker)
         ms = (time.perf_counter() - t0) * 1e3
@@ -515,18 +512,6 @@ class Session:
         )
         return False
 
-    def _pick_margins(self) -> list[float]:
-        """Clearances [m] beyond the trigger a reconfiguration tries, widest first."""
-        assert self.separation is not None
-        a = self.o.adaptive
-        speed = adaptive.pick_margin(self.separation, a, self._dt)
-        return [m for m in sorted({speed, a.hysteresis_m}, reverse=True) if m > 0]
-
-    def _quick(self, q: np.ndarray) -> bool:
-        """Whether the joint motion to ``q`` takes at most ``pick_motion_s`` at full joint speed."""
-        change = float(np.max(np.abs(q - self.q)))
-        return change <= self.o.max_joint_speed * self.o.adaptive.pick_motion_s
-
     def _hold(self, t: float, reason: str) -> None:
         """Hold still. One ``hold`` event per protective stop (and per change of its cause:
         the text before the first colon), not one per tick of it."""
@@ -549,7 +534,6 @@ class Session:
         if not np.isfinite(dt) or dt <= 0:
             raise InvalidInput(f"dt must be > 0 [s], got {dt}")
         self.t = self.t + dt if t is None else float(t)
-        self._dt = dt
         n_events = len(self.events)
         world = collision.ObstacleSet.from_obstacles(obstacles)  # validated and packed once per tick
         if self.state in ("goal_reached", "failed"):
