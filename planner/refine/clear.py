@@ -1,49 +1,6 @@
-"""Refinement of a database candidate onto the exact target position.
+"""Collision-aware refinement (:func:`refine_clear`): the position task with clearance constraints.
 
-The database stores configurations on a joint grid, so a candidate's tool point is up to
-zeta (1 cm on the default database) from the target. Two refinements, both compiled:
-
-- :func:`refine_configuration`: plain damped least squares (DLS) on the tool position
-  (Levenberg-Marquardt steps dq = J^T (J J^T + lambda^2 I)^-1 e on joints 1-5; theta6 does
-  not move the tool point and is kept). It knows nothing about obstacles.
-- :func:`refine_clear`: the same position task with clearance constraints. The lowest-RMSE
-  free candidate tends to sit on the edge of the free space, so the minimal-norm DLS step
-  often pushes a link into the safety distance. A position task uses 3 of the 5 joints, so
-  2 are redundant; each step solves the regularised least-squares problem
-
-      min |J dq - e|^2 + sum_{c in A} (g_c dq - r_c)^2 + lambda^2 |dq|^2
-
-  where A is an active set of clearance constraints: every constraint below its goal
-  (r_c = goal - value > 0, pushed back out) and every constraint the step would otherwise
-  take below its goal (r_c = goal - value <= 0, allowed to come down to the goal), found in
-  up to four rounds. With no constraint in A this is the plain DLS step; with one or two
-  it moves the arm in the null space of the position task as far as needed. g_c is the
-  gradient of the constraint w.r.t. the active joints by forward differences
-  (``FD_STEP_RAD``) of the conservative layer's own bounds. Constraints: every
-  capsule-obstacle pair (layer (a)'s lower bound minus the capsule radius minus d_s; goal
-  ``GOAL_M``, 1 mm), every self pair of ``robot.self_pairs`` (capsule distance) and every
-  plane-checked capsule (height above the mounting plane), both with goal 1 mm. Only
-  constraints within ``ACTIVATION_M`` of their floor are looked at, so a candidate with
-  room around it costs what plain DLS costs. A step is taken only if it lowers the merit
-  error^2 + sum of squared shortfalls below the goals (else halved, up to four times; the
-  active set switching in and out made the plain iteration oscillate), and two steps in a
-  row that keep more than ``STALL_RATIO`` of the merit end the loop. The loop stops when
-  the error is below ``tol_m`` and every constraint is at or above its floor (layer (a)'s
-  lower bound >= d_s, capsules apart, above the plane, joints within limits), and reports
-  whether it got there.
-
-  What it cannot do: when a constraint's gradient has no component in the null space of
-  the position task (the forearm's clearance of a box near the target in the benchmark's
-  ``box-at-wrist2-right``), the target is not reachable clear in that configuration
-  family, and the result stays above ``tol_m`` (the caller then tries the next candidate).
-  The transition from the current configuration is not part of the problem; the caller
-  checks it afterwards (constraining transition samples as well worked on one benchmark
-  scene but cost 1-5 ms per candidate with forward-difference gradients).
-
-  The caller still checks the result (layer (a) and FCL on the pairs it leaves open, and
-  the transition): the refinement only proposes.
-
-Units: [m], [rad]; positions in the robot base frame.
+See :mod:`planner.refine` for the method. Units: [m], [rad].
 """
 
 from __future__ import annotations
@@ -59,6 +16,8 @@ from planner.collision import ObstacleSet, _chain, _pair_bounds, robot_arrays
 from planner.geometry import segment_segment
 from planner.robot import RobotModel
 
+from .dls import _tool_and_jacobian
+
 ACTIVATION_M = 0.02  # [m] constraints farther than this above their floor are ignored
 FD_STEP_RAD = 1e-5  # [rad] forward-difference step of the constraint gradients
 GOAL_M = 1e-3  # [m] a pushed-out capsule-obstacle pair is sent this far above d_s
@@ -66,131 +25,6 @@ SELF_PLANE_GOAL_M = 1e-3  # [m] the same for self pairs and the mounting plane
 MAX_POSITION_STEP_M = 0.02  # [m] the position error one step corrects at most
 MAX_JOINT_STEP_RAD = 0.2  # [rad] the largest joint change of one step
 STALL_RATIO = 0.8  # two steps in a row keeping more than this share of the merit end the loop
-
-
-@njit(cache=True)
-def _tool_and_jacobian(origins, axes, tool_T, q, F, p, J):  # type: ignore[no-untyped-def]
-    n = origins.shape[0]
-    _chain(origins, axes, q, F)
-    for r in range(3):
-        s = F[n, r, 3]
-        for c in range(3):
-            s += F[n, r, c] * tool_T[c, 3]
-        p[r] = s
-    for i in range(n):
-        # joint i's frame before its rotation: F[i] @ origins[i]
-        z = np.zeros(3)
-        o = np.zeros(3)
-        for r in range(3):
-            o[r] = F[i, r, 3]
-            for c in range(3):
-                o[r] += F[i, r, c] * origins[i, c, 3]
-            for c in range(3):
-                rc = 0.0
-                for k in range(3):
-                    rc += F[i, r, k] * origins[i, k, c]
-                z[r] += rc * axes[i, c]
-        vx, vy, vz = p[0] - o[0], p[1] - o[1], p[2] - o[2]
-        J[0, i] = z[1] * vz - z[2] * vy
-        J[1, i] = z[2] * vx - z[0] * vz
-        J[2, i] = z[0] * vy - z[1] * vx
-
-
-@njit(cache=True)
-def _refine_kernel(origins, axes, tool_T, q0, x, active, iters, tol, lam):  # type: ignore[no-untyped-def]
-    """Damped least squares on the joints where ``active`` is True; returns (q, error [m], steps)."""
-    n = origins.shape[0]
-    q = q0.copy()
-    F = np.empty((n + 1, 4, 4))
-    p = np.empty(3)
-    J = np.empty((3, n))
-    err = 0.0
-    steps = 0
-    for it in range(iters + 1):
-        _tool_and_jacobian(origins, axes, tool_T, q, F, p, J)
-        ex, ey, ez = x[0] - p[0], x[1] - p[1], x[2] - p[2]
-        err = math.sqrt(ex * ex + ey * ey + ez * ez)
-        if err < tol or it == iters:
-            break
-        # A = J J^T + lam^2 I (3x3, symmetric), solve A w = e, dq = J^T w
-        A = np.empty((3, 3))
-        for r in range(3):
-            for c in range(3):
-                s = 0.0
-                for k in range(n):
-                    if active[k]:
-                        s += J[r, k] * J[c, k]
-                A[r, c] = s + (lam * lam if r == c else 0.0)
-        det = (
-            A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
-            - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
-            + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0])
-        )
-        if abs(det) < 1e-300:
-            break
-        w0 = (
-            ex * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
-            - A[0, 1] * (ey * A[2, 2] - A[1, 2] * ez)
-            + A[0, 2] * (ey * A[2, 1] - A[1, 1] * ez)
-        ) / det
-        w1 = (
-            A[0, 0] * (ey * A[2, 2] - A[1, 2] * ez)
-            - ex * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
-            + A[0, 2] * (A[1, 0] * ez - ey * A[2, 0])
-        ) / det
-        w2 = (
-            A[0, 0] * (A[1, 1] * ez - ey * A[2, 1])
-            - A[0, 1] * (A[1, 0] * ez - ey * A[2, 0])
-            + ex * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0])
-        ) / det
-        for k in range(n):
-            if active[k]:
-                q[k] += J[0, k] * w0 + J[1, k] * w1 + J[2, k] * w2
-        steps += 1
-    return q, err, steps
-
-
-@functools.lru_cache(maxsize=64)
-def _joint_mask(n: int, joints: tuple[int, ...]) -> np.ndarray:
-    mask = np.zeros(n, dtype=np.bool_)
-    mask[list(joints)] = True
-    mask.setflags(write=False)
-    return mask
-
-
-def refine_configuration(
-    robot: RobotModel,
-    q: np.ndarray,
-    target: np.ndarray,
-    *,
-    tol_m: float = 1e-4,
-    iters: int = 8,
-    damping: float = 1e-3,
-    joints: tuple[int, ...] = (0, 1, 2, 3, 4),
-) -> tuple[np.ndarray, float]:
-    """Damped-least-squares steps on ``joints`` (0-based; default 1-5) toward ``target`` (3,) [m].
-
-    theta6 is never moved by default (it does not move the tool point).
-
-    Returns:
-        (q (6,) [rad], tool position error [m]).
-    """
-    ra = robot_arrays(robot)
-    out, err, _ = _refine_kernel(
-        ra.origins,
-        ra.axes,
-        ra.last_T_tool,
-        np.ascontiguousarray(q, dtype=np.float64),
-        np.ascontiguousarray(target, dtype=np.float64),
-        _joint_mask(robot.n_joints, joints),
-        int(iters),
-        float(tol_m),
-        float(damping),
-    )
-    return out, float(err)
-
-
-# --- collision-aware refinement ------------------------------------------------------------
 
 
 @njit(cache=True, inline="always")
