@@ -201,24 +201,19 @@ def reconfigure(
             if opts.require_refined:
                 unrefinable += 1
                 continue
-            if fallback is None:  # the first candidate that cannot be refined: keep it in reserve
-                if opts.transition_check:
-                    status = walk(q_raw)
-                    if status == UNFINISHED:
-                        return fail(budget_reason)
-                    if status != FREE:
-                        skipped += 1
-                        continue
-                fallback = (q_raw, err_raw, rank)
-            continue
-        if opts.transition_check:
-            status = walk(q_raw)
-            if status == UNFINISHED:
-                return fail(budget_reason)
-            if status != FREE:
-                skipped += 1
+            if fallback is not None:
                 continue
-        return finish(q_raw, err_raw, rank, False)
+        # Unrefined: the answer (refinement off) or, the first time a candidate cannot be
+        # refined, the last resort kept in reserve.
+        status = walk(q_raw) if opts.transition_check else FREE
+        if status == UNFINISHED:
+            return fail(budget_reason)
+        if status != FREE:
+            skipped += 1
+            continue
+        if not opts.refine:
+            return finish(q_raw, err_raw, rank, False)
+        fallback = (q_raw, err_raw, rank)
     if fallback is not None:
         return finish(fallback[0], fallback[1], fallback[2], False)
     if opts.screen_budget is not None and checked >= opts.screen_budget and checked < C:
