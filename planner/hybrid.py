@@ -418,6 +418,7 @@ class Session:
         if self.adaptive:
             # The nominal tracking solution advances along every waypoint, reconfigured or not.
             q_nom = self._ik_step(x, self.q_nominal)
+            self.q_nominal = q_nom
             band = self.o.adaptive.hysteresis_m
             if self.reconfigured:
                 keep, d0 = self._keep_distance(obstacles)
@@ -442,7 +443,6 @@ class Session:
                             )
                         self.returning = m > step
                         self.reconfigured = self.returning
-                        self.q_nominal = q_nom
                         self.targets = [q_back]
                         return True
                 elif self._free(q_nom, obstacles):
@@ -456,7 +456,8 @@ class Session:
                 ):
                     self.reconfigurations_avoided += 1  # a single-threshold trigger would fire here
                 self.targets = [q_ik]
-                self.q_nominal = q_ik if not self.reconfigured else q_nom
+                if not self.reconfigured:
+                    self.q_nominal = q_ik  # the arm is on the nominal chain
                 return True
         else:
             q_ik = self._ik_step(x)
