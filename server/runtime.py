@@ -32,6 +32,7 @@ from planner import (
 from server.control import ControlLoop
 from server.driver import Driver, SimulatedArm
 from server.errors import error_body
+from server.pacing import PacedThreadPool
 from server.planning import warm_up
 from server.replay import ScenarioReplay
 from server.settings import Settings
@@ -156,7 +157,9 @@ def open_runtime(
             controls=settings.is_loopback,
             scenarios=scenario_names(),
         )
-    pool = ThreadPoolExecutor(settings.planning_workers, thread_name_prefix="planning")
+    pool = PacedThreadPool(
+        settings.planning_workers, duty=settings.planning_duty, thread_name_prefix="planning"
+    )
     batch = ThreadPoolExecutor(settings.batch_workers, thread_name_prefix="batch-plan")
     rt = Runtime(
         settings,

@@ -77,6 +77,14 @@ class Settings(BaseSettings):
         "lock, so one thread serves as many requests/s as two, and a second only takes the lock from the "
         "control loop (reliability bench: control period p99 65 -> 43 ms, OMRM p99 16 -> 6 ms)",
     )
+    planning_duty: float = Field(
+        default=0.5,
+        gt=0.0,
+        le=1.0,
+        description="largest share of the wall time the /path and /reconfigure threads compute back to back "
+        "(server.pacing; 1 = unpaced): leaves the interpreter lock to the control loop under saturating load "
+        "(reliability bench, 3 runs each: control period p99 65 ms unpaced, 43 ms at 0.6)",
+    )
     batch_workers: int = Field(
         default=1,
         ge=1,
