@@ -2,23 +2,25 @@
 
 The planning runs in worker threads, so a slow plan never blocks the event loop (the feed and
 ``/ws/state`` keep going), but few at a time (:func:`offload`): ``/path`` and ``/reconfigure``
-in the runtime's ``planning_pool`` (``settings.planning_workers`` threads, default 1), ``/plan``
-in its ``batch_pool`` (``settings.batch_workers``, default 1), so that a plan of seconds never
-holds up the millisecond requests. The planner holds the interpreter lock, so more planning
-threads add no throughput, only contention with the control loop's thread (20 concurrent
-clients on 40 pool threads pushed the control period's p99 from 20 to ~100 ms; 2 planning
-threads instead of 1: 65 instead of 43 ms, for the same requests/s). Requests beyond that wait in the pool's queue, holding nothing; one whose client
-left before its turn is dropped from the queue (the awaiting coroutine's cancellation cancels
-the queued job). The hop is ``loop.run_in_executor`` rather than ``anyio.to_thread`` with a
-capacity limiter: the same bound for about half the event loop's work per request (profiled
-under the reliability bench's load). Request obstacles apply to that request only; without
-them the live world is used as one snapshot.
+in the runtime's ``planning_pool`` (``settings.planning_workers`` threads, default 1, paced to
+``settings.planning_duty`` of the wall time when its jobs run back to back: ``server.pacing``),
+``/plan`` in its ``batch_pool`` (``settings.batch_workers``, default 1), so that a plan of
+seconds never holds up the millisecond requests. The planner holds the interpreter lock, so more
+planning threads add no throughput, only contention with the control loop's thread (20
+concurrent clients on 40 pool threads pushed the control period's p99 from 20 to ~100 ms; 2
+planning threads instead of 1, one run each: 65 instead of 43 ms, for the same requests/s).
+Requests beyond that wait in the pool's queue, holding nothing; one whose client left before
+its turn is dropped from the queue (the awaiting coroutine's cancellation cancels the queued
+job). The hop is ``loop.run_in_executor`` rather than ``anyio.to_thread`` with a capacity
+limiter, which was ~15 % of the event loop's samples under the reliability bench's load
+(py-spy). Request obstacles apply to that request only; without them the live world is used as
+one snapshot.
 
 The handlers return their response model already serialised (:func:`_json`): FastAPI would
 otherwise validate the returned model a second time, in a second thread-pool hop (~0.2 ms of a
 ~1 ms ``/reconfigure``). ``response_model`` keeps the documented schema. They take the one
 ``RuntimeDep`` and pick the planner, world and settings from it: FastAPI solves every
-dependency per request, and the four they used to take cost more than the route itself.
+dependency on every request (``solve_dependencies`` was ~10 % of the event loop's samples).
 """
 
 from __future__ import annotations
