@@ -16,7 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import planner.astar as astar_module
+import planner.astar.search as astar_search
 from planner.astar import (
     GridSpec,
     PathResult,
@@ -178,16 +178,16 @@ def random_grids(draw: st.DrawFn) -> tuple[np.ndarray, tuple, tuple]:
 @contextlib.contextmanager
 def flood_after(n: int) -> Iterator[None]:
     """Start the goal-region flood of the numba A* after n expansions (0: at once)."""
-    old = astar_module.FLOOD_AFTER
-    astar_module.FLOOD_AFTER = n
+    old = astar_search.FLOOD_AFTER  # the search reads its own module's threshold
+    astar_search.FLOOD_AFTER = n
     try:
         yield
     finally:
-        astar_module.FLOOD_AFTER = old
+        astar_search.FLOOD_AFTER = old
 
 
 @FAST
-@given(random_grids(), st.sampled_from([0, 3, astar_module.FLOOD_AFTER]))
+@given(random_grids(), st.sampled_from([0, 3, astar_search.FLOOD_AFTER]))
 def test_astar_is_optimal_and_matches_reference(case: tuple[np.ndarray, tuple, tuple], flood: int) -> None:
     occ, s, g = case
     best = dijkstra_cost(occ, s, g)

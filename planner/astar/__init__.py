@@ -30,20 +30,15 @@ goal checks), :mod:`~planner.astar.search` (the numba kernel, :func:`astar`),
 
 from __future__ import annotations
 
-import sys
-import types
-
-from . import search as _search_module
 from .endpoints import nearest_free_cell
 from .grid import MAX_CELLS, GridSpec
 from .occupancy import occupancy
 from .path import PathResult, plan_path
 from .reference import astar_reference
-from .search import FLOOD_AFTER, astar
+from .search import astar
 from .segments import SEGMENT_EPS, first_blocked, path_blocked
 
 __all__ = [
-    "FLOOD_AFTER",
     "MAX_CELLS",
     "SEGMENT_EPS",
     "GridSpec",
@@ -56,22 +51,3 @@ __all__ = [
     "path_blocked",
     "plan_path",
 ]
-
-
-class _Package(types.ModuleType):
-    """``planner.astar.FLOOD_AFTER`` reads and sets :data:`planner.astar.search.FLOOD_AFTER`.
-
-    The search reads the threshold from its own module; this keeps setting it on the package
-    (as tests/test_astar.py does to exercise the flood) effective, as in the single module.
-    """
-
-    @property
-    def FLOOD_AFTER(self) -> int:
-        return _search_module.FLOOD_AFTER
-
-    @FLOOD_AFTER.setter
-    def FLOOD_AFTER(self, n: int) -> None:
-        _search_module.FLOOD_AFTER = n
-
-
-sys.modules[__name__].__class__ = _Package
