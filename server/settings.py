@@ -39,7 +39,7 @@ class Settings(BaseSettings):
         default=64 << 10,
         ge=4 << 10,
         le=16 << 20,
-        description="per WebSocket connection: the server's socket send buffer (SO_SNDBUF) and its transport's "
+        description="per /ws/state connection: the server's socket send buffer (SO_SNDBUF) and its transport's "
         "write high-water mark [bytes]; bounds what a client that reads nothing holds and how soon its sends block",
     )
     ws_send_timeout_s: float = Field(

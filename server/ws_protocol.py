@@ -4,7 +4,8 @@ A client that reads nothing makes the server's sends pile up: in the kernel's so
 (on Linux autotuned up to ``net.ipv4.tcp_wmem``'s max, 4 MiB here) and then in the transport's
 own write buffer. At ``/ws/state``'s ~50 kB/s that took minutes to fill on loopback, so the
 "closed after ``ws_send_timeout_s`` of blocked sends" rule never fired in practice, and each such
-connection held megabytes. Here every WebSocket connection gets
+connection held megabytes. Here every WebSocket connection to one of ``bounded_paths``
+(``/ws/state``) gets, when it is accepted,
 
 - ``SO_SNDBUF`` = ``send_buffer_bytes`` on the server's side of the socket (Linux doubles it for
   its bookkeeping and stops autotuning it), and
@@ -12,7 +13,9 @@ connection held megabytes. Here every WebSocket connection gets
   waits while the transport is paused above it),
 
 so a send blocks once about ``3 * send_buffer_bytes`` plus the client's receive window are
-queued, and the route's timeout then applies.
+queued, and the route's timeout then applies. The feed (``/ws/obstacles``) keeps the kernel's
+buffers: its acks are written by the loop that applies its frames, and a client slow to read
+them must not hold up the world (at 4,000 frames/s, 64 KiB of acks is ~0.3 s).
 
 Closing such a client: uvicorn's ``send`` waits for room before it writes the close frame, which
 never comes. :meth:`send` writes the close frame anyway (a few bytes past the high-water mark)
@@ -50,12 +53,13 @@ class BoundedWebSocketProtocol(WebSocketsSansIOProtocol):
     """:class:`WebSocketsSansIOProtocol` with ``send_buffer_bytes`` of send buffering (module docstring)."""
 
     send_buffer_bytes: int = 64 << 10
-
-    def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        super().connection_made(transport)
-        bound_send_buffer(transport, self.send_buffer_bytes)
+    bounded_paths: frozenset[str] = frozenset({"/ws/state"})
 
     async def send(self, message: Any) -> None:
+        if message.get("type") == "websocket.accept":
+            scope = getattr(self, "scope", None) or {}
+            if scope.get("path") in self.bounded_paths:
+                bound_send_buffer(self.transport, self.send_buffer_bytes)
         blocked_close = (
             message.get("type") == "websocket.close"
             and self.handshake_complete
@@ -72,8 +76,9 @@ class BoundedWebSocketProtocol(WebSocketsSansIOProtocol):
             self.transport.abort()
 
 
-def bounded_ws_protocol(send_buffer_bytes: int) -> type[BoundedWebSocketProtocol]:
-    """A :class:`BoundedWebSocketProtocol` class for uvicorn's ``ws=`` option."""
-    return type(
-        "BoundedWebSocketProtocol", (BoundedWebSocketProtocol,), {"send_buffer_bytes": int(send_buffer_bytes)}
-    )
+def bounded_ws_protocol(
+    send_buffer_bytes: int, paths: frozenset[str] = BoundedWebSocketProtocol.bounded_paths
+) -> type[BoundedWebSocketProtocol]:
+    """A :class:`BoundedWebSocketProtocol` class for uvicorn's ``ws=`` option, bounding the connections to ``paths``."""
+    attrs = {"send_buffer_bytes": int(send_buffer_bytes), "bounded_paths": frozenset(paths)}
+    return type("BoundedWebSocketProtocol", (BoundedWebSocketProtocol,), attrs)
