@@ -20,12 +20,17 @@ recomputed every control tick:
   ``v_h = 0`` and sweeps away from the arm, so it does not trigger anything. The same grown
   obstacles feed A*'s occupancy.
 - **Speed.** The robot's part of S_p is kept by limiting its speed (speed and separation
-  monitoring): with the conservative clearance ``c_i`` to each obstacle now,
-  ``v_r <= min_i (c_i - S_static_i) / (T_r + T_s / 2 + dt)`` guarantees
-  ``c_i - v_r dt >= S_static_i + v_r T_r + v_r T_s / 2 >= S_p_i`` after the tick (the
-  stopping distance ``S_s = min(v_r T_s / 2, S_s_max)`` never exceeds ``v_r T_s / 2``). Where
-  the limit is below ``min_speed_scale`` of the nominal tick motion, the arm holds
-  (a protective stop): a stationary arm keeps no speed-dependent distance.
+  monitoring, :func:`speed_scale`): the tick's motion is scaled by the largest ``s <= 1``
+  with ``s (v dt + v_i (T_r + T_s / 2)) <= c_i - S_static_i`` for every person i, with the
+  conservative clearance ``c_i`` now, the omnidirectional speed ``v``
+  (:func:`planner.separation.robot_speed`: no point moves farther than ``v dt`` in the tick)
+  and the directed speed ``v_i`` towards person i (:func:`planner.separation.directed_speeds`,
+  the standard's v_r; both scale with s). After the tick the clearance is at least
+  ``c_i - s v dt >= S_static_i + s v_i T_r + s v_i T_s / 2 >= S_p_i`` (the stopping distance
+  ``S_s = min(v_r T_s / 2, S_s_max)`` never exceeds ``v_r T_s / 2``). An arm moving away
+  from or past a person keeps (almost) no speed-dependent distance to them. Where the scale
+  is below ``min_speed_scale``, the arm holds (a protective stop): a stationary arm keeps no
+  speed-dependent distance.
 - **A steady threshold.** The checks grow each person by the largest ``S_static`` it had
   over the last ``hold_s`` seconds (the speed limit uses the current one). A hovering hand's
   tremor, or motion-capture noise, makes its measured approach speed flip between 0 and a
@@ -45,7 +50,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -54,7 +59,13 @@ from planner.errors import InvalidInput
 from planner.obstacles import Obstacle
 from planner.prediction import predict
 from planner.robot import RobotModel
-from planner.separation import SeparationParams, params_from_robot, separation_margins
+from planner.separation import (
+    SeparationParams,
+    directed_speeds,
+    params_from_robot,
+    robot_speed,
+    separation_margins,
+)
 
 
 @dataclass(frozen=True)
@@ -107,7 +118,12 @@ class SafetyView:
         planning_static: (M,) the separation the checks grew each obstacle for [m] (at least
             ``required_static``; the held value for people).
         clearance: (M,) conservative clearance of the current configuration [m].
-        speed_limit: largest allowed robot speed [m/s] this tick (inf without obstacles).
+        speed_limit: largest robot speed [m/s] in *any* direction that keeps every person's
+            S_p this tick (inf without people); :func:`speed_scale` allows more when the arm
+            does not move towards them.
+        planning_static: see above.
+        people: the P people among the current (not predicted) obstacles.
+        slack: (P,) clearance minus S_static towards each of them [m] (< 0: too close).
     """
 
     check_obstacles: list[Obstacle]
@@ -116,6 +132,8 @@ class SafetyView:
     clearance: np.ndarray
     speed_limit: float
     planning_static: np.ndarray
+    people: tuple[Obstacle, ...] = ()
+    slack: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 def separation_params(robot: RobotModel, options: AdaptiveOptions, floor_m: float) -> SeparationParams:
@@ -166,8 +184,41 @@ def assess(
         for copy in predict([ob], options.horizon_s):
             grown.append(copy.inflated(margin) if margin > 0 else copy)
     # Speed and separation monitoring applies to people; objects keep the fixed distance.
-    slack = float(np.min((clearance - required)[people])) if people.any() else math.inf
+    slacks = (clearance - required)[people]
+    slack = float(np.min(slacks)) if people.any() else math.inf
     limit = max(slack, 0.0) / per_speed if math.isfinite(slack) else math.inf
     return SafetyView(
-        grown, collision.ObstacleSet.from_obstacles(grown), required, clearance, limit, planning
+        grown,
+        collision.ObstacleSet.from_obstacles(grown),
+        required,
+        clearance,
+        limit,
+        planning,
+        tuple(o for o in obstacles if o.role == "person"),
+        slacks,
     )
+
+
+def speed_scale(
+    robot: RobotModel,
+    view: SafetyView,
+    q: np.ndarray,
+    dq: np.ndarray,
+    params: SeparationParams,
+    dt: float,
+) -> float:
+    """Largest fraction ``s`` in [0, 1] of the joint velocity ``dq`` (6,) [rad/s] at ``q``
+    (6,) [rad] that keeps every person's S_p after a tick of ``dt`` [s] (module docstring):
+    ``s (v dt + v_i (T_r + T_s / 2)) <= slack_i`` with the omnidirectional speed v and the
+    directed speed v_i towards person i. 1 without people or at rest; 0 when a person is
+    already inside S_static and the arm would move.
+    """
+    if not view.people:
+        return 1.0
+    v = robot_speed(robot, q, dq)
+    if v == 0.0:
+        return 1.0
+    v_dir = directed_speeds(robot, q, dq, view.people, min_gap_m=params.constant_m)
+    need = v * dt + v_dir * (params.reaction_time_s + params.stopping_time_s / 2.0)  # [m] per unit s
+    room = np.maximum(view.slack, 0.0)
+    return float(min(1.0, np.min(room / need)))

@@ -28,7 +28,6 @@ from planner.database import ConfigurationDatabase
 from planner.errors import InvalidInput, NoPath, OutsideGrid, PlannerError
 from planner.obstacles import Obstacle
 from planner.robot import RobotModel
-from planner.separation import robot_speed
 
 EVENT_KINDS = (
     "replan", "reconfigure", "return", "fallback", "hold", "resume", "slow", "goal_reached", "failed",
@@ -598,7 +597,7 @@ class Session:
                 self.verified_key = key
         q_next = self._advance(dt)
         if view is not None:
-            limited = self._speed_limit(q_next, dt, view.speed_limit, prior_scale)
+            limited = self._speed_limit(q_next, dt, view, prior_scale)
             if limited is None:
                 return self._result(world, n_events)
             q_next = limited
@@ -654,12 +653,12 @@ class Session:
         return self.targets[0].copy() if scale >= 1.0 else self.q + dq * scale
 
     def _speed_limit(
-        self, q_next: np.ndarray, dt: float, limit: float, prior_scale: float
+        self, q_next: np.ndarray, dt: float, view: adaptive.SafetyView, prior_scale: float
     ) -> np.ndarray | None:
-        """Scale the tick's motion to the adaptive mode's speed limit; None when the arm must hold."""
-        dq = (q_next - self.q) / dt
-        v = robot_speed(self.robot, self.q, dq)
-        scale = 1.0 if v <= limit else limit / v
+        """Scale the tick's motion to the adaptive mode's speed limit (the directed speed
+        towards each person, :func:`planner.adaptive.speed_scale`); None when the arm must hold."""
+        assert self.separation is not None
+        scale = adaptive.speed_scale(self.robot, view, self.q, (q_next - self.q) / dt, self.separation, dt)
         if scale < self.o.adaptive.min_speed_scale:
             self._hold(self.t, "speed and separation monitoring: a person is within the protective distance")
             return None

@@ -11,11 +11,14 @@ In the simplified constant-speed form used here (every term is [m], speeds [m/s]
   (``T_r``: sensing + planning + control latency) and while the robot stops (``T_s``).
   ``v_h`` is the component of the person's velocity towards the robot; when that velocity is
   not measured, ISO/TS 15066 refers to ISO 13855 and its walking speed of 1.6 m/s.
-- ``S_r = v_r T_r``: the robot keeps moving at ``v_r`` during the reaction time.
-- ``S_s``: the robot's stopping distance. With a constant deceleration from ``v_r`` to 0 in
-  ``T_s`` it is ``v_r T_s / 2``; it never exceeds the worst case the manufacturer publishes
-  (or the arm's configured stopping-distance limit), ``max_stopping_distance_m``:
-  ``S_s = min(v_r T_s / 2, max_stopping_distance_m)``.
+- ``S_r = v_r T_r``: the robot keeps moving during the reaction time. ``v_r`` is the
+  standard's *directed speed of the robot towards the operator*, per person
+  (:func:`directed_speeds`).
+- ``S_s``: the robot's stopping distance towards the person. With a constant deceleration
+  from ``v_r`` to 0 in ``T_s`` it is ``v_r T_s / 2`` (the standard's v_s, the directed speed
+  while stopping, falls from v_r along the same direction); it never exceeds the worst case
+  the manufacturer publishes (or the arm's configured stopping-distance limit),
+  ``max_stopping_distance_m``: ``S_s = min(v_r T_s / 2, max_stopping_distance_m)``.
 - ``C``: intrusion distance (ISO 13855): how far a body part can reach into a sensing field
   before it is detected. Whole-body tracking with shape models (the person is a set of
   capsules/cylinders that contain the tracked body) detects the whole body, and the
@@ -35,21 +38,37 @@ of the distance between two convex sets when one translates), 0 for an obstacle 
 
 Conservative choices, on purpose:
 
-- ``v_r`` is an upper bound on the speed of *any* point of the robot's capsule model
-  (:func:`robot_speed`), not only its component towards the person.
+- ``v_r`` towards a person is an upper bound on ``max(0, v(p) . u(p))`` over *every* point p
+  of every capsule axis, not only the closest pair (u: the unit vector from p to the
+  person's closest point), with a proven bound for the points between the ones evaluated
+  (:func:`directed_speeds`); it bounds the rate at which the distance between any capsule
+  and the person can shrink through the robot's motion, and it is never above the
+  omnidirectional bound on every capsule point's speed (:func:`robot_speed`), which is used
+  instead where the person is within ``C + Z_d + Z_r`` of a capsule (touching, or no
+  direction to rely on).
+- Under the standard's constant-speed form (each point keeps its velocity over ``T_r``,
+  then decelerates along it over ``T_s``) that bound holds over the whole ``T_r + T_s``, not
+  only now: along a straight line the distance to a convex shape is convex, so it shrinks by
+  at most ``(v . u) t`` after t. The reasoning is on the sensed shapes; ``Z_d`` and ``Z_r``
+  convert the final distance to the true bodies, as the standard adds them, so the
+  direction needs no allowance for them.
 - ``v_h`` is never below the true rate: the closest pair is found to a known tolerance and
   the direction error it allows is added (:func:`_approach_speeds`).
 - ``T_s`` is the worst-case stopping time at full speed, also used at lower speeds.
 
-Not modelled: the robot's own approach direction (``v_r`` is its fastest point's speed in any
-direction), accelerations (constant speeds over ``T_r + T_s``), and a person's speed-up
+Not modelled: accelerations (constant speeds over ``T_r + T_s``); the curvature of the
+points' paths (a link point turning at ``w`` about a joint moves on an arc and leaves its
+tangent line by about ``w |v| t^2 / 2`` after t, so its directed speed can grow while it
+moves, where its speed does not: the directed ``v_r`` holds to first order in
+``w (T_r + T_s)``, the omnidirectional one did not need that); and a person's speed-up
 beyond the measured one (use ``velocity_known=False`` to assume the ISO walking speed).
 
 Pure numpy. The forward kinematics here is a single-configuration version of
 :func:`planner.kinematics.link_frames` with velocities from prefix sums of the joint twists
-(the tests cross-check positions and bound finite differences). Cost per call (UR5e, 4
-obstacles, on the 2-core development box): about 45 µs kinematics + 85 µs approach speeds;
-the approach part is vectorised over obstacles, so it grows slowly with their number.
+(the tests cross-check positions and bound finite differences). Cost per call (UR5e, on
+the 2-core development box): about 50 µs kinematics, 85 µs approach speeds and 150 µs
+directed speeds (300 µs for 4 obstacles; nothing at rest); both are vectorised over
+obstacles, so they grow slowly with their number.
 """
 
 from __future__ import annotations
@@ -150,34 +169,37 @@ def params_from_robot(robot: RobotModel) -> SeparationParams:
         raise RobotModelError(f"{where}: safety section: {exc}") from exc
 
 
-def protective_distance(params: SeparationParams, v_h_mps: object, v_r_mps: float) -> np.ndarray:
+def protective_distance(params: SeparationParams, v_h_mps: object, v_r_mps: object) -> np.ndarray:
     """Protective separation distance S_p [m] (ISO/TS 15066 eq. 1-5, constant speeds).
 
     Args:
         params: the constants T_r, T_s, C, Z_d, Z_r and the floor.
         v_h_mps: (M,) approach speeds [m/s] >= 0 of M obstacles towards the robot.
-        v_r_mps: robot speed [m/s] >= 0 towards them (an upper bound is conservative).
+        v_r_mps: robot speed [m/s] >= 0 towards them: one for all, or (M,) (the directed
+            speed towards each, :func:`directed_speeds`; an upper bound is conservative).
 
     Returns:
         (M,) ``max(S_h + S_r + S_s + C + Z_d + Z_r, min_distance_m)`` [m]; non-decreasing in
         both speeds.
 
     Raises:
-        InvalidInput: a speed is negative or not finite.
+        InvalidInput: a speed is negative or not finite, or v_r has neither 1 nor M entries.
     """
     v_h = np.asarray(v_h_mps, dtype=float).reshape(-1)
-    v_r = float(v_r_mps)
-    if not (np.isfinite(v_r) and v_r >= 0.0):
-        raise InvalidInput(f"robot speed v_r must be a finite number >= 0 [m/s], got {v_r_mps!r}")
+    v_r = np.asarray(v_r_mps, dtype=float)
+    if v_r.size and not (np.all(np.isfinite(v_r)) and v_r.min() >= 0.0):
+        raise InvalidInput(f"robot speed v_r must be finite and >= 0 [m/s], got {np.ravel(v_r).tolist()}")
     if v_h.size and not (np.all(np.isfinite(v_h)) and v_h.min() >= 0.0):
         raise InvalidInput(f"approach speeds v_h must be finite and >= 0 [m/s], got {v_h.tolist()}")
-    return _protective(params, v_h, v_r)
+    if v_r.size not in (1, v_h.size):
+        raise InvalidInput(f"v_r must be one speed or one per obstacle ({v_h.size}), got {v_r.size}")
+    return _protective(params, v_h, v_r.reshape(-1) if v_r.ndim else v_r)
 
 
-def _protective(p: SeparationParams, v_h: np.ndarray, v_r: float) -> np.ndarray:
+def _protective(p: SeparationParams, v_h: np.ndarray, v_r: np.ndarray | float) -> np.ndarray:
     s_h = v_h * (p.reaction_time_s + p.stopping_time_s)
-    s_r = v_r * p.reaction_time_s
-    s_s = min(v_r * p.stopping_time_s / 2.0, p.max_stopping_distance_m)
+    s_r = np.multiply(v_r, p.reaction_time_s)
+    s_s = np.minimum(np.multiply(v_r, p.stopping_time_s / 2.0), p.max_stopping_distance_m)
     return np.maximum(s_h + (s_r + s_s + p.constant_m), p.min_distance_m)
 
 
@@ -401,8 +423,9 @@ def _vector(name: str, value: object, n: int) -> np.ndarray:
     return arr
 
 
-def _capsule_motion(robot: RobotModel, q: object, dq: object) -> tuple[np.ndarray, float]:
-    """Capsule axis end points (2K, 3) [m] (starts, then ends) and the robot speed bound [m/s].
+def _capsule_motion(robot: RobotModel, q: object, dq: object) -> tuple[np.ndarray, np.ndarray, float]:
+    """Capsule axis end points (2K, 3) [m] (starts, then ends), their velocities (2K, 3)
+    [m/s], and the robot speed bound [m/s] (:func:`robot_speed`).
 
     Velocities: joint j turns at dq_j about the world axis z_j through the point o_j, so a
     point p carried by frame f moves at ``v(p) = sum_{j<f} dq_j z_j x (p - o_j)
@@ -432,7 +455,7 @@ def _capsule_motion(robot: RobotModel, q: object, dq: object) -> tuple[np.ndarra
     K = c.cap_radius.size
     end_speed = np.sqrt(np.einsum("ij,ij->i", V, V)).reshape(2, K).max(axis=0)
     omega = np.sqrt(np.einsum("ij,ij->i", W, W))[c.cap_frame]
-    return P, float(np.max(end_speed + omega * c.cap_radius))
+    return P, V, float(np.max(end_speed + omega * c.cap_radius))
 
 
 def robot_speed(robot: RobotModel, q: object, dq: object) -> float:
@@ -449,7 +472,116 @@ def robot_speed(robot: RobotModel, q: object, dq: object) -> float:
         q: (6,) joint angles [rad].
         dq: (6,) joint velocities [rad/s].
     """
-    return _capsule_motion(robot, q, dq)[1]
+    return _capsule_motion(robot, q, dq)[2]
+
+
+# --- Directed robot speed towards an obstacle ------------------------------------------------
+
+_DIRECTED_PIECES = 32
+"""Each capsule axis is cut into this many pieces for :func:`directed_speeds`."""
+# Fractions along each axis: the piece ends (even indices) and the midpoints between them.
+_DIRECTED_FINE = np.linspace(0.0, 1.0, 2 * _DIRECTED_PIECES + 1)
+
+
+def _directed_speeds(
+    obstacles: Sequence[Obstacle],
+    ends: np.ndarray,
+    vels: np.ndarray,
+    radii: np.ndarray,
+    omni: float,
+    min_gap_m: float,
+) -> np.ndarray:
+    """(M,) upper bounds [m/s] on the robot's directed speed towards each obstacle.
+
+    ``ends`` (2K, 3) [m] and ``vels`` (2K, 3) [m/s] are the capsule axis end points and their
+    velocities (starts, then ends), ``radii`` (K,) [m] the capsule radii, ``omni`` the
+    omnidirectional bound (:func:`robot_speed`). The argument is :func:`directed_speeds`'.
+    """
+    M, K = len(obstacles), radii.size
+    if omni == 0.0:  # at rest
+        return np.zeros(M)
+    packed = np.array([_pack(ob) for ob in obstacles]).reshape(M, 20)
+    Rt = packed[:, :9].reshape(M, 3, 3).transpose(0, 2, 1)  # obstacle_R_base
+    centre, shell = packed[:, 9:12, None], packed[:, 19]
+    half = packed[:, 15:18, None]
+    radial = packed[:, 18, None] if any(ob.kind == "cylinder" for ob in obstacles) else None
+    a, b, va, vb = ends[:K], ends[K:], vels[:K], vels[K:]
+    s = _DIRECTED_FINE[:, None, None]  # (F, 1, 1)
+    F = s.shape[0]
+    # The velocity field of a rigid link is affine along its axis: exact at every fraction.
+    v = (1.0 - s) * va + s * vb  # (F, K, 3) [m/s] in the base frame
+    x = ((1.0 - s) * a + s * b)[::2]  # (N+1, K, 3) the piece ends
+    n = x.shape[0]
+    local = Rt @ (x.reshape(-1, 3).T[None] - centre)  # (M, 3, (N+1) K)
+    g = _core_gap(local, half, radial)  # from the core's closest point to each x
+    delta = np.sqrt(np.einsum("mip,mip->mp", g, g)).reshape(M, n, K)  # core distance [m]
+    u = -g.reshape(M, 3, n, K) / np.maximum(delta, 1e-300)[:, None]  # towards the core, obstacle frame
+    v_local = (Rt @ v.reshape(-1, 3).T[None]).reshape(M, 3, F, K)
+    speed = np.sqrt(np.einsum("fki,fki->fk", v, v))  # (F, K)
+    # Piece end j covers the axis within half a piece of it: the fine points 2j - 1 .. 2j + 1.
+    j = np.arange(n)
+    around = [np.maximum(2 * j - 1, 0), 2 * j, np.minimum(2 * j + 1, F - 1)]
+    dot = np.max([np.einsum("minK,minK->mnK", v_local[:, :, i], u) for i in around], axis=0)
+    top = np.max([speed[i] for i in around], axis=0)[None]  # (1, N+1, K) largest |v| there
+    reach = np.linalg.norm(b - a, axis=1) / (2 * _DIRECTED_PIECES)  # (K,) half a piece [m]
+    rho = delta - reach  # lower bound on the core distance within half a piece
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = np.where(rho > 0.0, dot + top * reach / rho, np.inf)
+    bound = np.minimum(bound, top)  # |v . u| <= |v| in any case
+    v_dir = bound.reshape(M, -1).max(axis=1)
+    # A person within min_gap_m of a capsule (or touching it): no direction to rely on.
+    gap = (rho - shell[:, None, None] - radii).reshape(M, -1).min(axis=1)
+    v_dir = np.where(gap < min_gap_m, omni, np.minimum(v_dir, omni))
+    return np.maximum(v_dir, 0.0)
+
+
+def directed_speeds(
+    robot: RobotModel, q: object, dq: object, obstacles: Iterable[Obstacle], *, min_gap_m: float = 0.0
+) -> np.ndarray:
+    """Upper bounds [m/s] on the robot's directed speed towards each obstacle (ISO/TS 15066 v_r).
+
+    For an obstacle with convex shape O, the bound is at least
+    ``sup_p max(0, v(p) . u(p))`` over every point p of every capsule axis, with ``v(p)`` the
+    point's velocity and ``u(p)`` the unit vector from p to its closest point of O. That sup
+    bounds the rate at which the distance between any capsule and O can shrink through the
+    robot's own motion (the distance from a capsule's surface is its axis distance minus the
+    radius, with the same derivative, and the derivative of a minimum distance is that of one
+    of its closest points). Between the 33 points taken along each axis:
+
+    - the velocity field of a rigid link is affine along its axis, so ``v`` is exact at the
+      piece midpoints too and ``v . u_j`` (u fixed) is largest at an end of the half piece a
+      point j covers; ``|v|`` is convex along the axis, also largest at those ends;
+    - ``u(x) = -(x - pi(x)) / |x - pi(x)|`` with pi the projection onto O's core (the
+      obstacle minus its sphere/capsule radius: the same direction). ``x - pi(x)`` is
+      1-Lipschitz (the complement of a projection onto a convex set is nonexpansive) and
+      ``z / |z|`` is (1/rho)-Lipschitz where ``|z| >= rho`` (``rho z / |z|`` is the
+      projection onto the ball of radius rho). The core distance is 1-Lipschitz, so within
+      ``e`` (half a piece) of point j it is at least ``rho = delta_j - e``, and there
+      ``|u(x) - u_j| <= e / rho``.
+
+    Hence ``v(x) . u(x) <= max(v . u_j at the half piece's ends) + max |v| e / rho`` over the
+    half piece, at most ``max |v|`` there. The result is the largest of these over all points
+    and capsules, clipped at 0 from below (moving away does not shrink S_p below its constant
+    part) and at the omnidirectional :func:`robot_speed` from above; where an obstacle comes
+    within ``min_gap_m`` of a capsule (or rho <= 0: no reliable direction) it is that
+    omnidirectional bound. Scaling ``dq`` by ``c >= 0`` scales the result by ``c``.
+
+    Args:
+        robot: the robot model.
+        q: (6,) joint angles [rad].
+        dq: (6,) joint velocities [rad/s].
+        obstacles: M obstacles (their velocities do not matter here: the person stands still).
+        min_gap_m: [m] below this capsule-obstacle gap the omnidirectional bound is used.
+
+    Returns:
+        (M,) directed speeds [m/s], each in ``[0, robot_speed(robot, q, dq)]``.
+    """
+    obs = list(obstacles)
+    ends, vels, omni = _capsule_motion(robot, q, dq)
+    if not obs:
+        return np.zeros(0)
+    radii = np.asarray(robot.capsule_radius, dtype=float)
+    return _directed_speeds(obs, ends, vels, radii, omni, float(min_gap_m))
 
 
 @functools.lru_cache(maxsize=8)
@@ -476,7 +608,9 @@ def separation_margins(
 ) -> np.ndarray:
     """Protective separation distance S_p [m] required towards each obstacle right now.
 
-    ``v_r`` is :func:`robot_speed` at ``(q, dq)``. Each obstacle's ``v_h`` is the rate at
+    Each obstacle's ``v_r`` is the robot's directed speed towards it at ``(q, dq)``
+    (:func:`directed_speeds`; the omnidirectional :func:`robot_speed` where the obstacle is
+    within ``C + Z_d + Z_r`` of a capsule). Each obstacle's ``v_h`` is the rate at
     which it closes in on the nearest robot capsule: the nearest capsule is picked from 9
     samples along every axis (by surface distance), the closest point of that capsule's axis
     to the obstacle is bracketed to 1/256 of the axis, and ``v_h`` is the velocity's
@@ -503,9 +637,12 @@ def separation_margins(
         raise InvalidInput(
             f"velocity_known must be one bool or one per obstacle ({len(obs)}), got {np.shape(velocity_known)}"
         ) from exc
-    ends, v_r = _capsule_motion(robot, q, dq)
+    ends, vels, omni = _capsule_motion(robot, q, dq)
     if not obs:
         return np.zeros(0)
+    v_r = _directed_speeds(
+        obs, ends, vels, np.asarray(robot.capsule_radius, dtype=float), omni, params.constant_m
+    )
     weights, radii, owner = _sampling(robot)
     pts = weights @ ends
     K = owner.size // _AXIS_SAMPLES.size

@@ -8,6 +8,8 @@ instead, recovering its speed as soon as the margin allows.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -38,13 +40,15 @@ def runs(default_db):
     return out
 
 
-def _beside_the_gripper(planner: HybridPlanner, gap: float, radius: float) -> np.ndarray:
+def _beside_the_gripper(
+    planner: HybridPlanner, gap: float, radius: float, direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
+) -> np.ndarray:
     """A sphere centre ``gap`` [m] (surface to surface) beside the gripper (the last capsule)
-    of START_Q, in +x from the top of its axis."""
+    of START_Q, in ``direction`` (unit; default +x) from the top of its axis."""
     segs = collision.segments(planner.robot, START_Q)[0]
     k = len(segs) - 1
     top = segs[k, 0]
-    return top + np.array([planner.robot.capsule_radius[k] + radius + gap, 0.0, 0.0])
+    return top + np.asarray(direction) * (planner.robot.capsule_radius[k] + radius + gap)
 
 
 def _run(session: Session, world_at, ticks: int) -> list:
@@ -143,13 +147,59 @@ def test_a_jumping_requirement_does_not_reconfigure_every_tick(default_db):
 
 def test_speed_scales_down_near_a_person_and_recovers_at_once(planner):
     """Between S_p and S_p + margin the tick's motion is scaled (not held); the tick after the
-    person leaves, the arm is back at full speed."""
-    centre = _beside_the_gripper(planner, 0.12, 0.06)
-    hand = [make_obstacle("hand", "sphere", centre, radius=0.06, role="person")]
+    person leaves, the arm is back at full speed. The hand is ahead of the gripper (the path
+    runs in +y): the same hand beside it (+x), which the arm passes, does not slow it."""
+    ahead = _beside_the_gripper(planner, 0.12, 0.06, (0.0, 1.0, 0.0))
+    hand = [make_obstacle("hand", "sphere", ahead, radius=0.06, role="person")]
     session = planner.session(START_Q, GOAL)
     scales = [session.step(hand, DT, t=(i + 1) * DT).speed_scale for i in range(5)]
     assert 0.0 < min(scales) < 1.0 and session.state == "running"
     assert session.step([], DT, t=6 * DT).speed_scale == 1.0
+    beside = [replace(hand[0], position=_beside_the_gripper(planner, 0.12, 0.06))]
+    session = planner.session(START_Q, GOAL)
+    assert min(session.step(beside, DT, t=(i + 1) * DT).speed_scale for i in range(5)) == 1.0
+
+
+def test_speed_scale_keeps_the_directed_protective_distance(planner):
+    """The tick's motion scaled by adaptive.speed_scale keeps, after the tick, the clearance to
+    a person (ahead of the gripper's tip, or behind it) at least S_p with the robot's directed
+    speed towards them (separation_margins at the scaled motion)."""
+    from planner import adaptive
+    from planner.separation import separation_margins
+
+    robot, params = planner.robot, adaptive.separation_params(planner.robot, adaptive.AdaptiveOptions(), 0.02)
+    rng = np.random.default_rng(7)
+    segs = collision.segments(robot, START_Q)[0]
+    tip = segs[-1, 1]
+    moved = 0
+    for _ in range(20):
+        dq = rng.uniform(-1.0, 1.0, 6)
+        h = 1e-6
+        v = (collision.segments(robot, START_Q + h * dq)[0][-1, 1] - tip) / h  # the tip's velocity
+        ahead, behind = (
+            make_obstacle(
+                "p", "sphere", tip + sign * (0.25 * v / np.linalg.norm(v)), radius=0.05, role="person"
+            )
+            for sign in (1.0, -1.0)
+        )
+        scales = []
+        for person in (ahead, behind):
+            view = adaptive.assess(
+                robot, START_Q, [person], params, adaptive.AdaptiveOptions(), safety_distance=0.02, dt=DT
+            )
+            s = adaptive.speed_scale(robot, view, START_Q, dq, params, DT)
+            assert 0.0 <= s <= 1.0
+            scales.append(s)
+            if s == 0.0:
+                continue  # a hold: the arm keeps no speed-dependent distance
+            q1 = START_Q + s * dq * DT
+            after = collision.min_clearance(
+                robot, collision.segments(robot, q1), collision.ObstacleSet.from_obstacles([person])
+            )[0]
+            s_p = separation_margins(robot, START_Q, s * dq, [person], params)[0]
+            assert after >= s_p - 1e-4, (after, s_p, s)
+        moved += sum(x > 0.0 for x in scales)
+    assert moved >= 20  # most cases moved (the others held: a person inside S_static)
 
 
 def test_jitter_is_seeded_bounded_and_its_velocity_is_the_slope():

@@ -173,7 +173,7 @@ def test_approach_speed_uses_the_nearest_robot_point_and_the_iso_default() -> No
 def test_fast_kinematics_matches_link_frames(ur5e, rng) -> None:
     for _ in range(20):
         q = rng.uniform(-np.pi, np.pi, 6)
-        ends, _ = S._capsule_motion(ur5e, q, np.zeros(6))
+        ends, _, _ = S._capsule_motion(ur5e, q, np.zeros(6))
         segs = K.capsule_segments(ur5e, q)[0]  # (K, 2, 3)
         np.testing.assert_allclose(ends, np.concatenate([segs[:, 0], segs[:, 1]]), atol=1e-12)
 
@@ -232,13 +232,15 @@ def test_robot_speed_is_zero_at_rest_and_checks_shapes(ur5e) -> None:
 def test_separation_margins_combine_robot_and_approach_speeds(ur5e) -> None:
     q = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
     dq = np.array([0.3, -0.2, 0.1, 0.0, 0.2, 0.5])
-    v_r = S.robot_speed(ur5e, q, dq)
     # A sphere beside the gripper (level with its capsule, farther from the base), moving
     # straight at it, one moving away, and one whose speed is unknown.
     gripper = K.capsule_segments(ur5e, q)[0, -1].mean(axis=0)  # middle of the gripper's capsule
     out = gripper + np.array([-0.4, 0.0, 0.03])
     toward = make_obstacle("toward", "sphere", out, radius=0.1, velocity=[0.7, 0.0, 0.0])
     away = make_obstacle("away", "sphere", out, radius=0.1, velocity=[-0.7, 0.0, 0.0])
+    # v_r is the robot's directed speed towards each (the same position: the same v_r).
+    v_r = S.directed_speeds(ur5e, q, dq, [toward, away, away], min_gap_m=PARAMS.constant_m)
+    assert np.all(v_r == v_r[0]) and 0.0 < v_r[0] < S.robot_speed(ur5e, q, dq)
     got = S.separation_margins(ur5e, q, dq, [toward, away, away], PARAMS, velocity_known=[True, True, False])
     expected = S.protective_distance(PARAMS, [0.7, 0.0, 1.6], v_r)
     np.testing.assert_allclose(got, expected, atol=1e-9)
@@ -308,3 +310,114 @@ def test_separation_margins_bound_the_rate_the_nearest_capsule_gap_shrinks(
     # (the margin, plus the direction error it covers).
     e = np.linalg.norm(segs[c][1] - segs[c][0]) / 256
     assert v_h <= rate + 8 * e * speed / axis_gap + 1e-6
+
+
+# --- directed_speeds ---------------------------------------------------------------------------
+
+person_kinds = st.sampled_from(["capsule", "cylinder", "sphere", "box"])
+person_at = arrays(np.float64, (3,), elements=st.floats(-0.9, 0.9))
+joint_speeds = arrays(np.float64, (6,), elements=st.floats(-np.pi, np.pi))
+
+
+def _person(kind: str, quat: np.ndarray, where: np.ndarray):
+    return _obstacle(kind, quat, np.zeros(3), position=where + np.array([0.0, 0.0, 0.3]))
+
+
+@given(person_kinds, unit_quats, person_at, joint_vectors, joint_speeds, st.floats(0.0, 0.1))
+def test_directed_speed_never_exceeds_the_omnidirectional_bound(kind, quat, where, q, dq, gap) -> None:
+    robot = load_robot("ur5e")
+    ob = _person(kind, quat, where)
+    v_dir = S.directed_speeds(robot, q, dq, [ob, replace(ob, position=-ob.position)], min_gap_m=gap)
+    omni = S.robot_speed(robot, q, dq)
+    assert np.all(v_dir >= 0.0)
+    assert np.all(v_dir <= omni)
+    # Positively homogeneous in dq (the speed limit scales the tick's motion by it).
+    np.testing.assert_allclose(
+        S.directed_speeds(robot, q, 0.5 * dq, [ob], min_gap_m=gap), 0.5 * v_dir[:1], rtol=1e-9, atol=1e-12
+    )
+
+
+def _segment_distance(ob, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(K,) min over each segment a_k b_k of Obstacle.distance (convex in the segment
+    parameter outside the shape): golden-section search to machine precision."""
+    lo, hi = np.zeros(len(a)), np.ones(len(a))
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    f = lambda t: ob.distance(a + t[:, None] * (b - a))  # noqa: E731
+    for _ in range(80):
+        m1, m2 = hi - g * (hi - lo), lo + g * (hi - lo)
+        left = f(m1) < f(m2)
+        hi, lo = np.where(left, m2, hi), np.where(left, lo, m1)
+    ts = np.stack([np.zeros(len(a)), np.ones(len(a)), (lo + hi) / 2.0])
+    return np.min([f(t) for t in ts], axis=0)
+
+
+@given(person_kinds, unit_quats, person_at, joint_vectors, joint_speeds)
+def test_directed_speed_bounds_the_rate_the_robot_closes_in(kind, quat, where, q, dq) -> None:
+    """The person stands still, the robot moves at dq: by central differences of the exact
+    point distances (Obstacle.distance, not separation.py's geometry), no point of any capsule
+    axis, no capsule and so not the robot-person distance shrinks faster than v_r,dir."""
+    robot = load_robot("ur5e")
+    ob = _person(kind, quat, where)
+    h = 1e-6
+    before, after = (K.capsule_segments(robot, q + sign * h * dq)[0] for sign in (-1.0, 1.0))
+    s = np.linspace(0.0, 1.0, 1001)[:, None, None]  # dense fractions along every axis
+    x0, x1 = (seg[:, 0] + s * (seg[:, 1] - seg[:, 0]) for seg in (before, after))
+    d0, d1 = ob.distance(x0.reshape(-1, 3)), ob.distance(x1.reshape(-1, 3))
+    assume(min(d0.min(), d1.min()) > 1e-3)  # every axis point outside the person
+    v_dir = S.directed_speeds(robot, q, dq, [ob])[0]
+    tol = 1e-6 * (1.0 + np.abs(dq).sum())
+    assert float(np.max(d0 - d1)) / (2 * h) <= v_dir + tol  # every sampled axis point
+    c0, c1 = (_segment_distance(ob, seg[:, 0], seg[:, 1]) - robot.capsule_radius for seg in (before, after))
+    assert float(np.max(c0 - c1)) / (2 * h) <= v_dir + tol  # every capsule
+    assert (c0.min() - c1.min()) / (2 * h) <= v_dir + tol  # the robot-person distance
+
+
+def test_directed_speed_bounds_the_points_between_samples() -> None:
+    """A 0.4 m capsule translating at 1 m/s in +y, a small sphere straight ahead of a point
+    halfway between two of the points the bound evaluates, and close, so that the direction
+    turns fast along the axis: that point approaches at the full 1 m/s, the evaluated points
+    more slowly (cos of 5.7 deg), and the bound must still reach 1 m/s."""
+    ends = np.array([[0.0, 0.0, 0.0], [0.4, 0.0, 0.0]])  # the axis start, then its end
+    vels = np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]])  # a translation: affine along the axis
+    f = (S._DIRECTED_PIECES // 2 + 0.5) / S._DIRECTED_PIECES
+    ball = make_obstacle("hand", "sphere", [0.4 * f, 0.07, 0.0], radius=0.01)
+    v_dir = S._directed_speeds([ball], ends, vels, np.array([0.02]), 1.0, 0.0)[0]
+    assert 1.0 - 1e-12 <= v_dir <= 1.0
+    # Behind the capsule: moving away, 0 (clipped: S_p keeps its constant part); beside its
+    # end in the direction of the axis: passing, almost nothing.
+    behind = replace(ball, position=np.array([0.4 * f, -0.07, 0.0]))
+    beyond = replace(ball, position=np.array([0.6, 0.0, 0.0]))
+    got = S._directed_speeds([behind, beyond], ends, vels, np.array([0.02]), 1.0, 0.0)
+    assert got[0] == 0.0 and 0.0 <= got[1] <= 0.05
+
+
+def test_directed_speed_is_small_moving_away_or_past_and_full_moving_at(ur5e) -> None:
+    """The arm stretched out along -x, only the shoulder lift turning: every point turns about
+    the shoulder axis. A person straight ahead of the fastest point gets (at least) that
+    point's speed; one straight behind it, or on the shoulder axis beside the arm (which every
+    point passes tangentially), gets almost nothing."""
+    q, dq = np.zeros(6), np.array([0.0, -0.8, 0.0, 0.0, 0.0, 0.0])
+    ends, vels, omni = S._capsule_motion(ur5e, q, dq)
+    i = int(np.argmax(np.linalg.norm(vels, axis=1)))
+    x, v = ends[i], vels[i]
+    speed = float(np.linalg.norm(v))
+    frame = K.link_frames(ur5e, q)[0, 2]  # the frame joint 1 turns, its axis through its origin
+    axis = frame[:3, :3] @ ur5e.joint_axis[1]
+    side = axis if axis @ (ends.mean(axis=0) - frame[:3, 3]) < 0 else -axis  # away from the arm
+    beside = frame[:3, 3] + 0.5 * side
+    assert abs(axis[1]) == pytest.approx(1.0)  # the shoulder axis is the y axis here
+    along_y = np.array([np.sqrt(0.5), -np.sqrt(0.5), 0.0, 0.0])  # wxyz: z turned onto y
+    for kind in ("sphere", "capsule", "cylinder"):
+        length = None if kind == "sphere" else 0.3  # axis (capsule, cylinder) along y: the shoulder axis
+        toward, away, past = (
+            make_obstacle("p", kind, c, orientation=along_y, radius=0.1, length=length)
+            for c in (x + 0.3 * v / speed, x - 0.3 * v / speed, beside)
+        )
+        got = S.directed_speeds(ur5e, q, dq, [toward, away, past])
+        assert speed * (1 - 1e-12) <= got[0] <= omni
+        assert got[1] <= 0.05 * speed and got[2] <= 0.05 * speed, got
+    # Within min_gap_m of a capsule there is no direction to rely on: the omnidirectional bound.
+    behind = make_obstacle("p", "sphere", x - 0.3 * v / speed, radius=0.1)
+    assert S.directed_speeds(ur5e, q, dq, [behind], min_gap_m=0.5)[0] == pytest.approx(omni)
+    assert S.directed_speeds(ur5e, q, dq, [behind])[0] < 0.05 * speed
+    assert S.directed_speeds(ur5e, q, np.zeros(6), [behind])[0] == 0.0

@@ -4,7 +4,9 @@ It does not use the planner's collision layer: the robot is rebuilt from the URD
 collision *cylinders* (not the planner's capsules) as python-fcl objects, the obstacles as
 python-fcl shapes, and every tick of the trajectory is subdivided so that no point of the
 arm moves more than ``max_step_m`` between two checks, with the obstacles interpolated to
-the time of each sub-step.
+the time of each sub-step. :func:`separation_check` computes the robot's part of ISO/TS
+15066's S_p from the executed trajectory itself (finite differences of points on those
+cylinders), not with the planner's directed-speed bound.
 """
 
 from __future__ import annotations
@@ -132,9 +134,21 @@ class SeparationCheck:
     """ISO/TS 15066 separation of an executed trajectory, tick by tick.
 
     A violation is a tick in which the arm moves while some person is closer than the
-    protective separation distance S_p for that tick (the arm's speed over the tick, the
-    person's approach speed), or some object closer than the fixed safety distance. A stationary arm violates nothing: holding is the protective
-    stop the standard asks for.
+    protective separation distance S_p for that tick, or some object closer than the fixed
+    safety distance. A stationary arm violates nothing: holding is the protective stop the
+    standard asks for. S_p is ``S_static + v_r T_r + min(v_r T_s / 2, S_s_max)`` with
+    ``S_static = max(v_h (T_r + T_s) + C + Z_d + Z_r, floor)`` (the planner's approach speed
+    ``v_h`` of the person, :func:`planner.separation.separation_margins` at rest) and the
+    robot's part computed here from the executed trajectory, not from the planner's formula:
+
+    - ``violations``: ``v_r`` is the *directed* speed towards the person (ISO/TS 15066 clause
+      5.5.4): over points every ``max_step_m`` along the axis of every URDF collision
+      cylinder, the largest ``max(0, (p(t_i) - p(t_{i-1})) / dt . u)`` with ``u`` the unit
+      vector from ``p(t_{i-1})`` towards the person's closest point (the negative
+      central-difference gradient of :meth:`planner.obstacles.Obstacle.distance`); the
+      fastest point's speed where a point is within C + Z_d + Z_r of the person;
+    - ``omnidirectional_violations``: ``v_r`` is the fastest of those points' speed in any
+      direction (the stricter reading the planner used before it kept directed speeds).
     """
 
     violations: int
@@ -142,6 +156,31 @@ class SeparationCheck:
     min_required_separation_m: float  # smallest S_p while the arm moved
     min_margin_m: float  # smallest (distance - S_p) while the arm moved
     moving_ticks: int
+    omnidirectional_violations: int = 0
+    max_directed_speed_mps: float = 0.0  # largest v_r towards a person while the arm moved
+
+
+def _axis_points(
+    cylinders: list[tuple[int, np.ndarray, float, float]], frames: np.ndarray, step_m: float
+) -> np.ndarray:
+    """(P, 3) [m] points along every cylinder's axis, at most ``step_m`` apart, for one
+    configuration's chain ``frames`` (F, 4, 4)."""
+    out = []
+    for frame, frame_T_cyl, _, length in cylinders:
+        z = np.linspace(-length / 2.0, length / 2.0, max(2, int(np.ceil(length / step_m)) + 1))
+        T = frames[frame] @ frame_T_cyl
+        out.append(T[:3, 3] + z[:, None] * T[:3, 2])
+    return np.concatenate(out)
+
+
+def _towards(ob: Obstacle, p: np.ndarray, h: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """(P, 3) unit vectors from the points ``p`` (P, 3) towards the obstacle's closest point,
+    and their distances (P,) [m] (central differences of ``Obstacle.distance``)."""
+    grad = np.stack(
+        [(ob.distance(p + h * e) - ob.distance(p - h * e)) / (2.0 * h) for e in np.eye(3)], axis=1
+    )
+    n = np.linalg.norm(grad, axis=1, keepdims=True)
+    return -grad / np.maximum(n, 1e-12), ob.distance(p)
 
 
 def separation_check(
@@ -150,6 +189,7 @@ def separation_check(
     q: np.ndarray,
     obstacles_at: Callable[[float], Sequence[Obstacle]],
     params: object,
+    max_step_m: float = 0.005,
 ) -> SeparationCheck:
     """Check every moving tick of ``q`` (T, 6) at ``times`` (T,) against S_p (see the class)."""
     from planner.separation import separation_margins
@@ -157,31 +197,53 @@ def separation_check(
     cylinders = _urdf_cylinders(robot)
     links = [fcl.CollisionObject(fcl.Cylinder(r, ln), fcl.Transform()) for _, _, r, ln in cylinders]
     frames = K.link_frames(robot, q)
-    violations = moving = 0
+    t_r, t_s = float(params.reaction_time_s), float(params.stopping_time_s)  # type: ignore[attr-defined]
+    s_max = float(params.max_stopping_distance_m)  # type: ignore[attr-defined]
+    near = float(params.constant_m)  # type: ignore[attr-defined]
+    violations = omni_violations = moving = 0
     min_sep = min_req = min_margin = np.inf
+    top_dir = 0.0
+    points = _axis_points(cylinders, frames[0], max_step_m)
     for i in range(1, len(times)):
         dt = times[i] - times[i - 1]
+        before, points = points, _axis_points(cylinders, frames[i], max_step_m)
         if dt <= 0 or np.array_equal(q[i], q[i - 1]):
             continue
         world = list(obstacles_at(float(times[i])))
         if not world:
             continue
         moving += 1
+        velocity = (points - before) / dt  # (P, 3) [m/s] each point's speed over the tick
+        fastest = float(np.max(np.linalg.norm(velocity, axis=1)))
         # S_p towards people; objects only need the fixed safety distance (the floor).
-        required = np.full(len(world), float(params.min_distance_m))  # type: ignore[attr-defined]
+        floor = float(params.min_distance_m)  # type: ignore[attr-defined]
+        static = np.full(len(world), floor)
+        directed = np.zeros(len(world))
         people = [k for k, o in enumerate(world) if o.role == "person"]
         if people:
-            required[people] = separation_margins(
+            static[people] = separation_margins(
                 robot,
                 q[i - 1],
-                (q[i] - q[i - 1]) / dt,
+                np.zeros_like(q[i - 1]),
                 [world[k] for k in people],
                 params,  # type: ignore[arg-type]
             )
+            for k in people:
+                u, dist = _towards(world[k], before)
+                directed[k] = (
+                    fastest
+                    if dist.min() < near
+                    else max(0.0, float(np.max(np.einsum("pi,pi->p", velocity, u))))
+                )
+            top_dir = max(top_dir, float(directed[people].max()))
+        person = np.zeros(len(world), dtype=bool)
+        person[people] = True
+        required = np.where(person, static + directed * t_r + np.minimum(directed * t_s / 2.0, s_max), floor)
+        required_omni = np.where(person, static + fastest * t_r + min(fastest * t_s / 2.0, s_max), floor)
         for link, (frame, frame_T_cyl, _, _) in zip(links, cylinders, strict=True):
             T = frames[i, frame] @ frame_T_cyl
             link.setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
-        for ob, s_p in zip(world, required, strict=True):
+        for ob, s_p, s_omni in zip(world, required, required_omni, strict=True):
             other = _fcl_obstacle(ob)
             d = min(
                 0.0
@@ -194,6 +256,8 @@ def separation_check(
                 min(min_req, float(s_p)),
                 min(min_margin, d - float(s_p)),
             )
-            if d < s_p:
-                violations += 1
-    return SeparationCheck(violations, float(min_sep), float(min_req), float(min_margin), moving)
+            violations += int(d < s_p)
+            omni_violations += int(d < s_omni)
+    return SeparationCheck(
+        violations, float(min_sep), float(min_req), float(min_margin), moving, omni_violations, top_dir
+    )
