@@ -160,3 +160,45 @@ def test_adaptive_mode_reconfigures_less_on_the_paper_set_up(default_db):
         run_scenario(load_scenario(n), default_db, mode="adaptive")[0]["reconfigurations"] for n in PAPER_SIMS
     )
     assert adaptive <= 0.7 * paper, (paper, adaptive)
+
+
+@pytest.mark.parametrize("name", ["hover-near-path", "reach-in-withdraw"])
+def test_the_planners_directed_speed_bounds_the_executed_one(name, default_db):
+    """Cross-check of two independent computations: the directed speed towards each person
+    that the scenario check measures from the executed trajectory (finite differences of
+    points on the URDF cylinders, directions from Obstacle.distance) never exceeds the bound
+    the planner kept it under (separation.directed_speeds at the tick's start), beyond the
+    second-order difference between a tick's mean velocity and its initial one."""
+    from planner import kinematics as K
+    from planner.scenarios import verify as V
+    from planner.separation import directed_speeds, params_from_robot
+
+    scenario = load_scenario(name)
+    _, result = run_scenario(scenario, default_db, mode="adaptive")
+    robot = default_db.robot
+    near = params_from_robot(robot).constant_m
+    cylinders = V._urdf_cylinders(robot)
+    frames = K.link_frames(robot, result.q)
+    checked = 0
+    for i in range(1, len(result.times)):
+        dt = result.times[i] - result.times[i - 1]
+        people = [o for o in scenario.obstacles_at(float(result.times[i])) if o.role == "person"]
+        if np.array_equal(result.q[i], result.q[i - 1]) or not people:
+            continue
+        start = V._axis_points(cylinders, frames[i - 1], 0.005)
+        mean = (V._axis_points(cylinders, frames[i], 0.005) - start) / dt  # over the tick
+        dq = (result.q[i] - result.q[i - 1]) / dt
+        h = 1e-6
+        nudged = K.link_frames(robot, (result.q[i - 1] + h * dq)[None])[0]
+        now = (V._axis_points(cylinders, nudged, 0.005) - start) / h  # at the tick's start
+        bound = directed_speeds(robot, result.q[i - 1], dq, people, min_gap_m=near)
+        second_order = 0.5 * dt * np.abs(dq).sum() ** 2 * 1.0  # [m/s], 1 m: any point's lever arm
+        for person, v_bound in zip(people, bound, strict=True):
+            u, dist = V._towards(person, start)
+            if dist.min() < near:
+                continue  # the check uses the fastest point's speed there, the planner robot_speed
+            towards = [max(0.0, float(np.max(np.einsum("pi,pi->p", v, u)))) for v in (now, mean)]
+            assert towards[0] <= v_bound + 1e-5, (i, towards, v_bound)
+            assert towards[1] <= v_bound + second_order, (i, towards, v_bound)
+            checked += 1
+    assert checked >= 100
