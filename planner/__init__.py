@@ -33,6 +33,7 @@ from planner.obstacles import (
     quat_to_matrix,
 )
 from planner.omrm import OMRMOptions, OMRMResult
+from planner.omrm import warm_up as warm_up_omrm
 from planner.robot import RobotModel, available_robots, load_robot
 from planner.scenarios import Scenario, list_scenarios, load_scenario, scenario_names
 
@@ -84,4 +85,5 @@ __all__ = [
     "scenario_names",
     "tool_position",
     "tool_transform",
+    "warm_up_omrm",
 ]

@@ -36,6 +36,7 @@ from planner import (
     UnreachableTarget,
     make_obstacle,
     tool_position,
+    warm_up_omrm,
 )
 from server.schemas import ObstacleIn
 from server.world import World, build_obstacles
@@ -167,6 +168,7 @@ def warm_up(planner: HybridPlanner, max_duration_s: float = 0.6) -> float:
     t0 = time.perf_counter()
     box = [make_obstacle("warm-up-box", "box", [0.45, 0.25, 0.4], size=[0.3, 0.1, 0.1])]
     try:
+        warm_up_omrm(planner.database)  # every kernel a reconfiguration can reach
         planner.reconfigure(WARM_UP_Q, WARM_UP_GOAL, box)
         planner.plan(WARM_UP_Q, WARM_UP_GOAL, lambda t: box, max_duration_s=max_duration_s)
     except PlannerError as exc:  # e.g. a robot or grid this set-up does not fit

@@ -393,3 +393,28 @@ def test_budgets_end_the_search_with_a_reason(db, checker, q_start):
     for bad in ({"transition_budget": 0}, {"screen_budget": 0}, {"refine_lookahead": -1}):
         with pytest.raises(InvalidInput):
             O.OMRMOptions(**bad)  # type: ignore[arg-type]
+
+
+def test_warm_up_loads_every_kernel_a_query_can_reach():
+    """In a fresh process (no kernel loaded yet), warm_up leaves none of O.KERNELS unloaded,
+    so no first query of a scene pays numba's cache load; and each listed name is a kernel."""
+    import ast
+    import subprocess
+    import sys
+
+    code = (
+        "import importlib\n"
+        "from planner import omrm as O\n"
+        "from planner.database import build_database\n"
+        "db = build_database('ur5e', step_deg=12.0, cell=0.02)\n"
+        "before = [m + '.' + k for m, k in O.KERNELS if getattr(importlib.import_module(m), k).signatures]\n"
+        "O.warm_up(db)\n"
+        "after = [m + '.' + k for m, k in O.KERNELS if not getattr(importlib.import_module(m), k).signatures]\n"
+        "print(repr((before, after)))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=600, check=True
+    )
+    before, after = ast.literal_eval(out.stdout.strip().splitlines()[-1])
+    assert after == [], f"not loaded by warm_up: {after}"
+    assert len(before) < len(O.KERNELS)  # the database build loads some, not all

@@ -820,6 +820,8 @@ def run(
             runners[m] = _planner_runner(database, m, budget, goal_count, seed)
 
     if warmup and problems:  # compile / load numba kernels, build FCL objects; not recorded
+        if any(m in ("omrm", "omrm_literal") for m in runners):
+            omrm.warm_up(database)  # every kernel a query can reach, not only problem 0's
         for m, fn in runners.items():
             if m not in PLANNER_METHODS:
                 fn(problems[0], WARMUP_RUN)

@@ -79,7 +79,8 @@ Units: [m], [rad]; positions in the robot base frame.
 
 Modules: :mod:`~planner.omrm.options` (options, result), :mod:`~planner.omrm.common`
 (validation, timings, the start's state), :mod:`~planner.omrm.search` (:func:`reconfigure`),
-:mod:`~planner.omrm.literal` (:func:`reconfigure_literal`).
+:mod:`~planner.omrm.literal` (:func:`reconfigure_literal`), :mod:`~planner.omrm.warmup`
+(:func:`warm_up`: every kernel loaded before the first query).
 """
 
 from __future__ import annotations
@@ -93,8 +94,10 @@ from .common import default_checker
 from .literal import reconfigure_literal
 from .options import PRECISION_M, STAGES, CandidateSource, OMRMOptions, OMRMResult
 from .search import reconfigure
+from .warmup import KERNELS, warm_up
 
 __all__ = [
+    "KERNELS",
     "PRECISION_M",
     "STAGES",
     "CandidateSource",
@@ -108,4 +111,5 @@ __all__ = [
     "reconfigure_literal",
     "refine_configuration",
     "select_next",
+    "warm_up",
 ]

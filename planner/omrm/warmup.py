@@ -1,0 +1,122 @@
+"""Load every compiled kernel OMRM can reach, so that no query pays for it.
+
+numba loads a kernel from its on-disk cache on its first call in a process (tens of ms; seconds
+when it has to compile), and which kernels a query reaches depends on its scene: the lazy
+ranking past the first batch, walk samples that FCL decides, the coarse transition check after
+a failed refinement, the literal reference. A query that is the first to reach one pays for the
+load (a 49 ms first run in the comparison benchmark). :func:`warm_up` calls each of them once
+on a small scene of its own; :data:`KERNELS` lists them (tests/test_omrm.py checks, in a fresh
+process, that every one is loaded afterwards).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from planner.collision import (
+    FclChecker,
+    ObstacleSet,
+    check_motion,
+    clearance_state,
+    coarse_collides,
+    forward,
+    free_config,
+    pairs_open,
+)
+from planner.kinematics import tool_position
+from planner.obstacles import make_obstacle
+from planner.ranking import LazyRanking, select_next
+from planner.refine import refine_clear, refine_configuration
+from planner.screening import Screener
+
+from .literal import reconfigure_literal
+from .options import CandidateSource, OMRMOptions
+from .search import reconfigure
+
+# (module, kernel) of every compiled function OMRM, its literal reference and the fallback's
+# ranking call from Python.
+KERNELS = (
+    ("planner.database.query", "_query_kernel"),
+    ("planner.database.query", "_joints_kernel"),
+    ("planner.ranking", "_rmse_compact_top"),
+    ("planner.ranking", "_rmse_kernel"),
+    ("planner.ranking", "_adjust_rows"),
+    ("planner.ranking", "_bucket_kernel"),
+    ("planner.ranking", "_take_kernel"),
+    ("planner.ranking", "_next_batch"),
+    ("planner.ranking", "_select_large"),
+    ("planner.screening", "_screen_kernel"),
+    ("planner.collision.bounds", "_state_kernel"),
+    ("planner.collision.bounds", "_classify_config_kernel"),
+    ("planner.collision.bounds", "_classify_kernel"),
+    ("planner.collision.fk", "_fk_kernel"),
+    ("planner.collision.fcl_checker", "_capsule_poses_kernel"),
+    ("planner.collision.walk", "_coarse_kernel"),
+    ("planner.collision.walk", "_motion_kernel"),
+    ("planner.refine.clear", "_refine_clear_kernel"),
+    ("planner.refine.dls", "_refine_kernel"),
+)
+
+
+def _scene(db: CandidateSource) -> tuple[np.ndarray, np.ndarray] | None:
+    """A configuration and a target near its tool point that the database can answer."""
+    robot = db.robot
+    q = np.zeros(robot.n_joints)
+    if robot.n_joints == 6:  # the usual home of a UR-type arm: elbow up, tool down
+        q[:5] = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2)
+    q = np.clip(q, robot.lower, robot.upper)
+    x = tool_position(robot, q)[0]
+    for scale in (1.0, 0.8, 0.6):
+        target = np.array([x[0] * scale, x[1] * scale, x[2]])
+        if len(db.query(target)):
+            return q, target
+    return None
+
+
+def warm_up(db: CandidateSource, safety_distance: float = 0.02) -> float:
+    """Call every kernel of :data:`KERNELS` once; returns the seconds it took (0 if no scene fits)."""
+    t0 = time.perf_counter()
+    scene = _scene(db)
+    if scene is None:
+        return 0.0
+    robot = db.robot
+    q, target = scene
+    # A box beside the arm and a capsule near the tool: both kinds of bound, nothing in contact.
+    tool = tool_position(robot, q)[0]
+    ob = ObstacleSet.from_obstacles(
+        [
+            make_obstacle("warm-up-box", "box", tool + np.array([0.0, 0.0, 0.25]), size=[0.1, 0.1, 0.1]),
+            make_obstacle(
+                "warm-up-arm", "capsule", tool + np.array([0.15, 0.0, 0.0]), radius=0.04, length=0.2
+            ),
+        ]
+    )
+    checker = FclChecker(robot)
+    d_s = float(safety_distance)
+    opts = OMRMOptions(safety_distance=d_s)
+    reconfigure(db, q, target, ob, opts, checker)
+    reconfigure(
+        db, q, target, ob, OMRMOptions(safety_distance=d_s, refine=False, transition_check=False), checker
+    )
+    reconfigure_literal(db, q, target, ob, opts, checker)
+    cands = db.query(target)
+    screen = Screener(robot, cands.index, cands.joints, q, ob, d_s, 1, None)
+    while screen.next(8) >= 0:  # past the first batch: the lazy ranking's buckets
+        pass
+    key = np.linspace(1.0, 0.0, 80)
+    LazyRanking(key).take(4)
+    select_next(key, -math.inf, -1, 4)
+    select_next(key, -math.inf, -1, 70)
+    q2 = np.clip(q + 0.1, robot.lower, robot.upper)
+    coarse_collides(robot, q, q2, ob, d_s, 4)
+    check_motion(robot, q, q2, ob, d_s, 0.01, checker)
+    clearance_state(robot, q, ob, d_s)
+    free_config(robot, q, ob, d_s, checker, all_pairs=True)
+    checker.is_free(q, ob, d_s, self_check=False, pairs=pairs_open(robot, q, ob, d_s))
+    refine_clear(robot, q2, target, ob, d_s)
+    refine_configuration(robot, q2, target)
+    forward(robot, q)
+    return time.perf_counter() - t0
