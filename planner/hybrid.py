@@ -16,6 +16,7 @@ over a scenario.
 from __future__ import annotations
 
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
@@ -217,9 +218,20 @@ class HybridPlanner:
         return res.q
 
     # --- online and batch planning ---------------------------------------------------------
-    def session(self, q_start: np.ndarray, goal: np.ndarray, options: HybridOptions | None = None) -> Session:
-        """A planning session from ``q_start`` (6,) [rad] to the tool position ``goal`` (3,) [m]."""
-        return Session(self, q_start, goal, options or self.options)
+    def session(
+        self,
+        q_start: np.ndarray,
+        goal: np.ndarray,
+        options: HybridOptions | None = None,
+        *,
+        keep_history: bool = True,
+    ) -> Session:
+        """A planning session from ``q_start`` (6,) [rad] to the tool position ``goal`` (3,) [m].
+
+        ``keep_history=False`` for sessions that run for as long as a task holds (the service):
+        see :class:`Session`.
+        """
+        return Session(self, q_start, goal, options or self.options, keep_history=keep_history)
 
     def plan(
         self,
@@ -270,10 +282,24 @@ class HybridPlanner:
 
 
 class Session:
-    """The mutable state of one run: where the arm is, its path, its joint target, its events."""
+    """The mutable state of one run: where the arm is, its path, its joint target, its events.
+
+    With ``keep_history`` (the batch :meth:`HybridPlanner.plan`) the session keeps every event,
+    A* and OMRM time and tracking error of the run. Without it (an online task, which may hold
+    for hours) a step's events are only in its :class:`StepResult`, the planning times only
+    until :meth:`take_timings` hands them out, and the last ``HISTORY`` tracking errors.
+    """
+
+    HISTORY = 4096
 
     def __init__(
-        self, planner: HybridPlanner, q_start: np.ndarray, goal: np.ndarray, options: HybridOptions
+        self,
+        planner: HybridPlanner,
+        q_start: np.ndarray,
+        goal: np.ndarray,
+        options: HybridOptions,
+        *,
+        keep_history: bool = True,
     ) -> None:
         self.p = planner
         self.o = options
@@ -285,10 +311,12 @@ class Session:
         self.goal = g
         self.checker = collision.FclChecker(self.robot)
         self.state = "running"
+        self.keep_history = keep_history
+        self._taken = (0, 0)  # astar_ms / omrm_ms entries take_timings has handed out
         self.events: list[Event] = []
         self.astar_ms: list[float] = []
         self.omrm_ms: list[float] = []
-        self.tracking_error: list[float] = []
+        self.tracking_error: list[float] | deque[float] = [] if keep_history else deque(maxlen=self.HISTORY)
         self.waypoints: np.ndarray | None = None  # (W, 3) current A* path
         self.k = 0  # index of the current target waypoint in self.waypoints
         self.targets: list[
@@ -523,6 +551,17 @@ class Session:
         self.speed_scale = 0.0
 
     # --- one control tick ------------------------------------------------------------------
+    def take_timings(self) -> tuple[list[float], list[float]]:
+        """(A* times, OMRM times) [ms] since the last call; without ``keep_history`` they are then dropped."""
+        seen_a, seen_o = self._taken
+        astar, om = self.astar_ms[seen_a:], self.omrm_ms[seen_o:]
+        if self.keep_history:
+            self._taken = (len(self.astar_ms), len(self.omrm_ms))
+        else:
+            self.astar_ms.clear()
+            self.omrm_ms.clear()
+        return astar, om
+
     def step(
         self, obstacles: Sequence[Obstacle] | collision.ObstacleSet, dt: float, *, t: float | None = None
     ) -> StepResult:
@@ -692,11 +731,14 @@ class Session:
         clearance = (
             float(collision.min_clearance(self.robot, segs, obstacles)[0]) if obstacles else float("inf")
         )
+        events = tuple(self.events[n_events:])
+        if not self.keep_history:
+            self.events.clear()
         return StepResult(
             q=self.q.copy(),
             tool=self.tool(),
             state=self.state,
-            events=tuple(self.events[n_events:]),
+            events=events,
             waypoint=None
             if self.waypoints is None
             else self.waypoints[min(self.k, len(self.waypoints) - 1)].copy(),

@@ -207,7 +207,6 @@ class TaskController:
         self._last: float | None = None
         self._path: np.ndarray | None = None
         self._rem: np.ndarray | None = None
-        self._seen = (0, 0)  # session.astar_ms / omrm_ms entries already reported
 
     @property
     def finished(self) -> bool:
@@ -223,8 +222,7 @@ class TaskController:
         if self._session is None or self._resync:
             if self._resync:
                 task.add_event("resync", "re-planning from the measured configuration")
-            self._session = self.planner.session(q, task.goal, task.options)
-            self._seen = (0, 0)
+            self._session = self.planner.session(q, task.goal, task.options, keep_history=False)
             self._resync = False
             self._last = now - self.period
         assert self._last is not None
@@ -266,9 +264,7 @@ class TaskController:
         assert session is not None
         for e in r.events:
             self._event(e)
-        new_astar = session.astar_ms[self._seen[0] :]
-        new_omrm = session.omrm_ms[self._seen[1] :]
-        self._seen = (len(session.astar_ms), len(session.omrm_ms))
+        new_astar, new_omrm = session.take_timings()
         if session.waypoints is not None and session.waypoints is not self._path:
             self._path = session.waypoints
             self._rem = _remaining(self._path)

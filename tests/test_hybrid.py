@@ -115,3 +115,31 @@ def test_database_for_another_robot_is_refused(default_db):
 
     with pytest.raises(InvalidInput, match="ur10e"):
         HybridPlanner(load_robot("ur10e"), default_db)
+
+
+def test_an_online_session_keeps_no_history_but_hands_out_every_event_and_timing(planner):
+    """keep_history=False (the service's tasks, which may hold for hours): the session's own
+    lists stay bounded while every event still reaches the StepResults and every planning time
+    comes out of take_timings exactly once; the batch default keeps them all."""
+    wall = make_obstacle("wall", "box", [0.42, 0.25, 0.26], size=[0.1, 0.02, 0.1])
+    cage = make_obstacle("cage", "sphere", GOAL, radius=0.08)
+    runs = {}
+    for keep in (True, False):
+        session = planner.session(START_Q, GOAL, keep_history=keep)
+        events, astar_ms, omrm_ms = [], [], []
+        for k in range(60):
+            world = [] if k < 5 else ([wall] if k < 30 else [wall, cage])  # replans, then holds
+            events += session.step(world, 0.02).events
+            a, o = session.take_timings()
+            astar_ms += a
+            omrm_ms += o
+            if not keep:
+                assert session.events == [] and session.astar_ms == [] and session.omrm_ms == []
+                assert len(session.tracking_error) <= session.HISTORY
+        assert session.take_timings() == ([], [])  # handed out once
+        runs[keep] = ([(e.kind, e.step) for e in events], len(astar_ms), len(omrm_ms))
+        if keep:
+            assert [(e.kind, e.step) for e in session.events] == runs[keep][0]
+            assert len(session.astar_ms) == len(astar_ms) > 0
+    assert runs[True] == runs[False]  # the same run either way
+    assert any(kind == "hold" for kind, _ in runs[False][0])
