@@ -124,16 +124,9 @@ def _fk_kernel(origins, axes, cap_frame, cap_a, cap_b, tool_T, Q, segs, tool, to
     F = np.empty((n + 1, 4, 4))
     for i in range(N):
         _chain(origins, axes, Q[i], F)
+        row = segs[i : i + 1]
         for k in range(K):
-            f = cap_frame[k]
-            for r in range(3):
-                sa = F[f, r, 3]
-                sb = F[f, r, 3]
-                for c in range(3):
-                    sa += F[f, r, c] * cap_a[k, c]
-                    sb += F[f, r, c] * cap_b[k, c]
-                segs[i, k, 0, r] = sa
-                segs[i, k, 1, r] = sb
+            _capsule_segment(F, cap_frame, cap_a, cap_b, k, row)
         for r in range(3):
             p = F[n, r, 3]
             zz = 0.0

@@ -16,7 +16,7 @@ from numba import njit
 from planner.geometry import segment_segment
 
 from .bounds import AMBIGUOUS, COLLIDING, FREE, _classify_hinted, _hit_margin, _pair_bounds, _pair_collides
-from .fk import _capsule_segment, _joint_step, _place_segments
+from .fk import _capsule_segment, _chain, _place_segments
 
 UNFINISHED = 3  # a budgeted motion walk stopped before deciding
 
@@ -235,18 +235,16 @@ def _coarse_kernel(
 ):  # type: ignore[no-untyped-def]
     """(a sample proves a collision, samples classified) for n samples of q0 -> q1.
 
-    Obstacle pairs only (self and plane collisions are left to the full walk), the last
-    colliding pair first, and the frames only up to the capsule under test.
+    Obstacle pairs only (self and plane collisions are left to the full walk); a sample's
+    capsules are tested as they are placed, and the first pair layer (a) proves colliding
+    ends the walk.
     """
     nj = origins.shape[0]
     K = cap_frame.shape[0]
     M = ob[0].shape[0]
-    F = np.zeros((nj + 1, 4, 4))
-    for r in range(4):
-        F[0, r, r] = 1.0
+    F = np.empty((nj + 1, 4, 4))
     segs = np.empty((1, K, 2, 3))
     q = np.empty(nj)
-    hk, hm = -1, -1
     bits = 0
     while (1 << bits) < n:
         bits += 1
@@ -261,16 +259,7 @@ def _coarse_kernel(
         for j in range(nj):
             q[j] = q0[j] + tc * (q1[j] - q0[j])
         used += 1
-        done = 0
-        if hk >= 0:
-            done = cap_frame[hk]
-            for j in range(done):
-                _joint_step(origins, axes, q, F, j)
-            _capsule_segment(F, cap_frame, cap_a, cap_b, hk, segs)
-            if _pair_collides(segs, 0, hk, hm, cap_radius, ob, safety, tol, hit_margin):
-                return True, used
-        for j in range(done, nj):
-            _joint_step(origins, axes, q, F, j)
+        _chain(origins, axes, q, F)
         for k in range(K):
             _capsule_segment(F, cap_frame, cap_a, cap_b, k, segs)
             for m in range(M):

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from planner.collision import ObstacleSet, _chain, _pair_bounds, robot_arrays
+from planner.collision import ObstacleSet, _capsule_segment, _chain, _pair_bounds, robot_arrays
 from planner.geometry import segment_segment
 from planner.robot import RobotModel
 
@@ -29,16 +29,11 @@ STALL_RATIO = 0.8  # two steps in a row keeping more than this share of the meri
 
 @njit(cache=True, inline="always")
 def _segments_from_frames(F, cap_frame, cap_a, cap_b, segs):  # type: ignore[no-untyped-def]
-    for k in range(cap_frame.shape[0]):
-        f = cap_frame[k]
-        for r in range(3):
-            sa = F[f, r, 3]
-            sb = F[f, r, 3]
-            for c in range(3):
-                sa += F[f, r, c] * cap_a[k, c]
-                sb += F[f, r, c] * cap_b[k, c]
-            segs[k, 0, r] = sa
-            segs[k, 1, r] = sb
+    """segs (K, 2, 3): every capsule's axis end points from the frames F."""
+    K = cap_frame.shape[0]
+    one = segs.reshape((1, K, 2, 3))
+    for k in range(K):
+        _capsule_segment(F, cap_frame, cap_a, cap_b, k, one)
 
 
 @njit(cache=True)
