@@ -10,7 +10,6 @@ import pytest
 from planner import collision as C
 from planner import kinematics as K
 from planner import omrm as O
-from planner.database import build_database
 from planner.errors import InvalidInput, InvalidObstacle, StartInCollision
 from planner.obstacles import make_obstacle
 
@@ -18,25 +17,13 @@ X0 = np.array([0.42, 0.10, 0.26])
 
 
 @pytest.fixture(scope="module")
-def db():
-    return build_database("ur5e", step_deg=12.0, cell=0.02)
+def db(coarse_db):
+    return coarse_db
 
 
 @pytest.fixture(scope="module")
 def checker(db):
     return C.FclChecker(db.robot)
-
-
-@pytest.fixture(scope="module")
-def q_start(db):
-    """A free, tool-down configuration at X0 (refined onto it), theta6 = 0.3."""
-    c = db.query(X0)
-    Q = np.concatenate([c.q, np.full((len(c), 1), 0.3)], axis=1)
-    _, _, tool_z = C.forward(db.robot, Q)
-    i = int(np.argmin(tool_z[:, 2]))
-    q, err = O.refine_configuration(db.robot, Q[i], X0, tol_m=1e-9, iters=30)
-    assert err < 1e-6
-    return q
 
 
 def _scenes(db, q_start, n, seed):

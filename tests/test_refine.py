@@ -9,7 +9,6 @@ from planner import collision as C
 from planner import kinematics as K
 from planner import omrm as O
 from planner import refine as RF
-from planner.database import build_database
 from planner.geometry import segment_segment
 from planner.obstacles import make_obstacle
 
@@ -18,24 +17,13 @@ D_S = 0.02
 
 
 @pytest.fixture(scope="module")
-def db():
-    return build_database("ur5e", step_deg=12.0, cell=0.02)
+def db(coarse_db):
+    return coarse_db
 
 
 @pytest.fixture(scope="module")
 def checker(db):
     return C.FclChecker(db.robot)
-
-
-@pytest.fixture(scope="module")
-def q_start(db):
-    """A free, tool-down configuration at X0 (refined onto it), theta6 = 0.3."""
-    c = db.query(X0)
-    Q = np.concatenate([c.q, np.full((len(c), 1), 0.3)], axis=1)
-    _, _, tool_z = C.forward(db.robot, Q)
-    q, err = O.refine_configuration(db.robot, Q[int(np.argmin(tool_z[:, 2]))], X0, tol_m=1e-9, iters=30)
-    assert err < 1e-6
-    return q
 
 
 @pytest.fixture(scope="module")
