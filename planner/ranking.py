@@ -159,16 +159,6 @@ def _heap_drain(hk, hi, size):  # type: ignore[no-untyped-def]
     return out
 
 
-@njit(cache=True)
-def _rmse_top_kernel(cand, q_cur, lower, upper, B):  # type: ignore[no-untyped-def]
-    """(RMSE (C,) as :func:`_rmse_kernel`, the first B indices of the ranking) in one call.
-
-    Two passes: the RMSE loop alone vectorises; a heap inside it does not.
-    """
-    rmse = _rmse_kernel(cand, q_cur, lower, upper)
-    return rmse, _top(rmse, B)
-
-
 @njit(cache=True, inline="always")
 def _top(key, B):  # type: ignore[no-untyped-def]
     """The first B indices of the order (key, index) over the finite keys, sorted.

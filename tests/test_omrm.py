@@ -294,7 +294,7 @@ def test_transition_may_leave_a_close_start_but_not_approach(db, checker, q_star
 
 @pytest.mark.parametrize("seed", range(4))
 def test_lazy_ranking_is_the_stable_ranking(seed):
-    from planner.ranking import LazyRanking, _rmse_top_kernel
+    from planner.ranking import LazyRanking, _top
 
     rng = np.random.default_rng(seed)
     C_ = int(rng.integers(1, 4000))
@@ -309,8 +309,8 @@ def test_lazy_ranking_is_the_stable_ranking(seed):
     cand = rng.uniform(-np.pi, np.pi, (C_, 5))
     q = rng.uniform(-4.0, 4.0, 6)
     lo, hi = np.full(6, -2 * np.pi), np.full(6, 2 * np.pi)
-    rmse, top = _rmse_top_kernel(cand, q, lo, hi, 16)
-    np.testing.assert_array_equal(rmse, O._rmse_kernel(cand, q, lo, hi))
+    rmse = O._rmse_kernel(cand, q, lo, hi)
+    top = _top(rmse, 16)
     assert top.tolist() == list(np.argsort(rmse, kind="stable")[:16])
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +29,7 @@ from planner.collision import (
 )
 from planner.kinematics import tool_position
 from planner.obstacles import make_obstacle
-from planner.ranking import LazyRanking, select_next
+from planner.ranking import select_next
 from planner.refine import refine_clear, refine_configuration
 from planner.screening import Screener
 
@@ -36,8 +37,9 @@ from .literal import reconfigure_literal
 from .options import CandidateSource, OMRMOptions
 from .search import reconfigure
 
-# (module, kernel) of every compiled function OMRM, its literal reference and the fallback's
-# ranking call from Python.
+# (module, kernel) of every compiled function OMRM (the lazy ranking's buckets included: the
+# screening switches to them past the first batch), its literal reference and the fallback's
+# ranking calls reach from Python.
 KERNELS = (
     ("planner.database.query", "_query_kernel"),
     ("planner.database.query", "_joints_kernel"),
@@ -45,7 +47,6 @@ KERNELS = (
     ("planner.ranking", "_rmse_kernel"),
     ("planner.ranking", "_adjust_rows"),
     ("planner.ranking", "_bucket_kernel"),
-    ("planner.ranking", "_take_kernel"),
     ("planner.ranking", "_next_batch"),
     ("planner.ranking", "_select_large"),
     ("planner.screening", "_screen_kernel"),
@@ -61,8 +62,8 @@ KERNELS = (
 )
 
 
-def _scene(db: CandidateSource) -> tuple[np.ndarray, np.ndarray] | None:
-    """A configuration and a target near its tool point that the database can answer."""
+def _scene(db: CandidateSource) -> tuple[np.ndarray, np.ndarray, Any] | None:
+    """A configuration, a target near its tool point that the database answers, its candidates."""
     robot = db.robot
     q = np.zeros(robot.n_joints)
     if robot.n_joints == 6:  # the usual home of a UR-type arm: elbow up, tool down
@@ -71,8 +72,9 @@ def _scene(db: CandidateSource) -> tuple[np.ndarray, np.ndarray] | None:
     x = tool_position(robot, q)[0]
     for scale in (1.0, 0.8, 0.6):
         target = np.array([x[0] * scale, x[1] * scale, x[2]])
-        if len(db.query(target)):
-            return q, target
+        cands = db.query(target)
+        if len(cands):
+            return q, target, cands
     return None
 
 
@@ -83,7 +85,7 @@ def warm_up(db: CandidateSource, safety_distance: float = 0.02) -> float:
     if scene is None:
         return 0.0
     robot = db.robot
-    q, target = scene
+    q, target, cands = scene
     # A box beside the arm and a capsule near the tool: both kinds of bound, nothing in contact.
     tool = tool_position(robot, q)[0]
     ob = ObstacleSet.from_obstacles(
@@ -102,12 +104,10 @@ def warm_up(db: CandidateSource, safety_distance: float = 0.02) -> float:
         db, q, target, ob, OMRMOptions(safety_distance=d_s, refine=False, transition_check=False), checker
     )
     reconfigure_literal(db, q, target, ob, opts, checker)
-    cands = db.query(target)
     screen = Screener(robot, cands.index, cands.joints, q, ob, d_s, 1, None)
     while screen.next(8) >= 0:  # past the first batch: the lazy ranking's buckets
         pass
-    key = np.linspace(1.0, 0.0, 80)
-    LazyRanking(key).take(4)
+    key = np.linspace(1.0, 0.0, 80)  # the fallback's ranking calls, both sizes
     select_next(key, -math.inf, -1, 4)
     select_next(key, -math.inf, -1, 70)
     q2 = np.clip(q + 0.1, robot.lower, robot.upper)
