@@ -14,14 +14,12 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, WebSocketException, status
 from starlette.requests import HTTPConnection
 
-from planner import ConfigurationDatabase, HybridPlanner, RobotModel
+from planner import RobotModel
 from server.control import ControlLoop
 from server.replay import ScenarioReplay
 from server.runtime import Runtime
 from server.settings import Settings
-from server.state import OperatorInputs, RobotState
 from server.tasks import TaskManager
-from server.viewer import Viewer
 from server.world import World
 
 
@@ -43,14 +41,6 @@ async def get_robot(rt: RuntimeDep) -> RobotModel:
     return rt.robot
 
 
-async def get_database(rt: RuntimeDep) -> ConfigurationDatabase:
-    return rt.database
-
-
-async def get_planner(rt: RuntimeDep) -> HybridPlanner:
-    return rt.planner
-
-
 async def get_tasks(rt: RuntimeDep) -> TaskManager:
     return rt.tasks
 
@@ -67,29 +57,12 @@ async def get_world(rt: RuntimeDep) -> World:
     return rt.world
 
 
-async def get_state(rt: RuntimeDep) -> RobotState:
-    return rt.state
-
-
-async def get_operator(rt: RuntimeDep) -> OperatorInputs:
-    return rt.operator
-
-
-async def get_viewer(rt: RuntimeDep) -> Viewer | None:
-    return rt.viewer
-
-
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 RobotDep = Annotated[RobotModel, Depends(get_robot)]
-DatabaseDep = Annotated[ConfigurationDatabase, Depends(get_database)]
-PlannerDep = Annotated[HybridPlanner, Depends(get_planner)]
 TasksDep = Annotated[TaskManager, Depends(get_tasks)]
 ReplayDep = Annotated[ScenarioReplay, Depends(get_replay)]
 ControlDep = Annotated[ControlLoop, Depends(get_control)]
 WorldDep = Annotated[World, Depends(get_world)]
-StateDep = Annotated[RobotState, Depends(get_state)]
-OperatorDep = Annotated[OperatorInputs, Depends(get_operator)]
-ViewerDep = Annotated[Viewer | None, Depends(get_viewer)]
 
 
 async def require_token(conn: HTTPConnection, settings: SettingsDep) -> None:
