@@ -15,8 +15,10 @@ instead of waiting up to a whole period.
 Safety rules the loop enforces whatever the controller does:
 - a stale feed (a feed was seen, and its last frame is older than ``stale_after_s``) halts the
   arm and skips the controller until frames arrive again (the controller's optional
-  ``on_halt(now, reason)`` is told). The loop wakes at the moment the feed would turn stale,
-  not only at its periodic ticks, and a tick that outlasted the deadline sends nothing;
+  ``on_halt(now, reason)`` is told, from the loop's thread). A watchdog thread halts the arm
+  at the moment the feed turns stale even while a long tick is still computing, and the
+  feed is checked again, atomically with the watchdog, right before every command: a target
+  computed while the feed went stale is never sent;
 - a controller that raises is dropped, the arm halts and the task state becomes ``failed``
   (its optional ``on_error(exc)`` is told);
 - :meth:`ControlLoop.set_controller` waits for a tick in progress, so after
@@ -108,7 +110,11 @@ class ControlLoop:
         self._stop = threading.Event()
         self._wake = threading.Event()
         self._tick_lock = threading.Lock()
+        # Serialises reading/halting/commanding the arm between the loop and the feed watchdog.
+        self._drive_lock = threading.Lock()
+        self._halt_untold: str | None = None  # a watchdog halt the controller has not been told of
         self._thread: threading.Thread | None = None
+        self._watchdog: threading.Thread | None = None
         self._unsubscribe: Any = None
         self._decided_version = -1
         self._ticks = 0
@@ -150,30 +156,29 @@ class ControlLoop:
             self._tick_cpu_ms.append((time.thread_time() - c0) * 1e3)
 
     def _step(self, now: float) -> None:
-        q = self.driver.read()
-        self.state.set_q(q)
-        snap = self.world.snapshot()
-        age = snap.feed_age(now)
-        stale = age is not None and age > self.stale_after_s
+        with self._drive_lock:
+            q = self.driver.read()
+            self.state.set_q(q)
+            snap = self.world.snapshot()
+            age = snap.feed_age(now)
+            stale = age is not None and age > self.stale_after_s
+            if stale != self._stale:
+                if stale:
+                    self._halt_stale(f"obstacle feed silent for {age:.3f} s: arm halted")
+                else:
+                    self._stale = False
+                    self.state.record("feed_ok", "obstacle feed back")
+            untold, self._halt_untold = self._halt_untold, None
         controller = self._controller
-        if stale != self._stale:
-            self._stale = stale
-            if stale:
-                self.driver.halt()
-                reason = f"obstacle feed silent for {age:.3f} s: arm halted"
-                self.state.record("feed_stale", reason)
-                self._tell(controller, "on_halt", now, reason)
-            else:
-                self.state.record("feed_ok", "obstacle feed back")
+        if untold is not None:
+            self._tell(controller, "on_halt", now, untold)
         if controller is None or stale:
             return
         try:
             p0 = time.perf_counter()
             target = controller.tick(now, q, snap)
-            if target is not None:
-                if self._went_stale(now, time.perf_counter() - p0):
-                    return  # the feed went silent during a long tick: halted, nothing sent
-                self.driver.command(target)
+            if target is not None and not self._command(target, now + time.perf_counter() - p0):
+                return  # the feed went silent during the tick: halted, nothing sent
             if getattr(controller, "finished", False):  # its last target stands; nothing more to ask
                 self._controller = None
         except Exception as exc:
@@ -188,20 +193,41 @@ class ControlLoop:
             if snap.received is not None:
                 self.decisions.append(Decision(snap.version, snap.received, now, time.monotonic()))
 
-    def _went_stale(self, t0: float, elapsed: float) -> bool:
-        """Re-check the feed after a tick that took ``elapsed`` [s]; halt (and say so) when it went stale."""
-        if elapsed < 0.25 * self.stale_after_s:
-            return False
-        now = t0 + elapsed
-        age = self.world.snapshot().feed_age(now)
-        if age is None or age <= self.stale_after_s:
-            return False
+    def _command(self, target: np.ndarray, now: float) -> bool:
+        """Send ``target`` unless the feed is (or has just turned) stale at ``now`` [s]; True: sent."""
+        with self._drive_lock:
+            if not self._stale:
+                age = self.world.snapshot().feed_age(now)
+                if age is None or age <= self.stale_after_s:
+                    self.driver.command(target)
+                    return True
+                self._halt_stale(f"obstacle feed silent for {age:.3f} s (during a tick): arm halted")
+            untold, self._halt_untold = self._halt_untold, None
+        if untold is not None:
+            self._tell(self._controller, "on_halt", now, untold)
+        return False
+
+    def _halt_stale(self, reason: str) -> None:
+        """Halt for a stale feed and record it (caller holds ``_drive_lock``); the controller is told later."""
         self._stale = True
         self.driver.halt()
-        reason = f"obstacle feed silent for {age:.3f} s (during a {1e3 * elapsed:.0f} ms tick): arm halted"
+        self.state.set_q(self.driver.read())
         self.state.record("feed_stale", reason)
-        self._tell(self._controller, "on_halt", now, reason)
-        return True
+        self._halt_untold = reason
+
+    def _watch(self) -> None:
+        """The feed watchdog: halt at the stale deadline, whatever the loop's thread is doing."""
+        while not self._stop.is_set():
+            deadline = self._stale_deadline()
+            now = time.monotonic()
+            if deadline is None or deadline > now:
+                self._stop.wait(self.period if deadline is None else min(self.period, deadline - now))
+                continue
+            with self._drive_lock:
+                age = self.world.snapshot().feed_age(time.monotonic())
+                if not self._stale and age is not None and age > self.stale_after_s:
+                    self._halt_stale(f"obstacle feed silent for {age:.3f} s: arm halted by the watchdog")
+            self._wake.set()  # the loop tells the controller as soon as it is free
 
     @staticmethod
     def _tell(controller: Controller | None, hook: str, *args: Any) -> None:
@@ -291,6 +317,8 @@ class ControlLoop:
             self._unsubscribe = self.world.subscribe(self._on_world_change)
             self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
             self._thread.start()
+            self._watchdog = threading.Thread(target=self._watch, name="feed-watchdog", daemon=True)
+            self._watchdog.start()
 
     def stop(self) -> None:
         self._stop.set()
@@ -298,7 +326,8 @@ class ControlLoop:
         if self._unsubscribe is not None:
             self._unsubscribe()
             self._unsubscribe = None
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-            self._thread = None
+        for t in (self._thread, self._watchdog):
+            if t is not None:
+                t.join(timeout=5.0)
+        self._thread = self._watchdog = None
         self.driver.halt()

@@ -175,8 +175,9 @@ def test_the_feed_dropping_mid_task_holds_the_arm_within_stale_after(srv: Server
 
 
 def test_a_slow_planner_tick_while_the_feed_drops_sends_nothing_late(srv: ServerThread) -> None:
-    """A 0.6 s planner tick (> stale_after) that starts just before the feed goes silent: the arm
-    stops where the last target put it, and the target computed by the slow tick is not sent."""
+    """A 0.6 s planner tick (> stale_after) that starts just before the feed goes silent, with the
+    arm still moving: the watchdog halts it at the stale deadline (not when the tick ends), and
+    the target computed by the slow tick is not sent."""
     rt = runtime(srv)
     commands: list[float] = []
     real_command = rt.driver.command
@@ -206,6 +207,12 @@ def test_a_slow_planner_tick_while_the_feed_drops_sends_nothing_late(srv: Server
 
             controller.tick = slow_tick
             t_last = time.monotonic()
+            # Once a slow tick is under way, the arm is set moving toward a target 1 rad away
+            # (1 s at the driver's speed): it must stop at the stale deadline, not when the tick ends.
+            await asyncio.sleep(0.05)
+            q_far = rt.driver.read()
+            q_far[0] += 1.0 if q_far[0] < 0.0 else -1.0
+            real_command(q_far)
             await asyncio.sleep(1.5)
             return t_last
 
