@@ -160,10 +160,45 @@ def test_default_result_is_free_refined_and_keeps_theta6(db, checker, q_start, s
         assert err == pytest.approx(res.position_error, abs=1e-9)
         if res.refined:
             assert err < 1e-3
-        # the transition, checked independently: FCL on samples 5 mm apart
-        for t in C.motion_samples(db.robot, q_start, res.q, 0.005):
-            assert checker.is_free(q_start + t * (res.q - q_start), obstacles, 0.02 - 0.005)
+        _assert_transition_free(checker, db.robot, q_start, res, obstacles)
         assert set(res.timings_ms) == set(O.STAGES)
+
+
+def _motion_free_by_fcl(checker, robot, q0, q1, obstacles) -> bool:
+    """The straight motion q0 -> q1, checked independently: FCL on samples 5 mm apart."""
+    return all(
+        checker.is_free(q0 + t * (q1 - q0), obstacles, 0.02 - 0.005)
+        for t in C.motion_samples(robot, q0, q1, 0.005)
+    )
+
+
+def _assert_transition_free(checker, robot, q_start, res, obstacles) -> None:
+    path = [q_start] if res.via is None else [q_start, np.asarray(res.via)]
+    for a, b in zip(path, [*path[1:], res.q], strict=True):
+        assert _motion_free_by_fcl(checker, robot, a, b, obstacles)
+
+
+def test_via_the_unrefined_candidate_when_the_straight_motion_collides(db, checker, q_start):
+    """When the straight motion to the refined configuration collides but the one to the
+    unrefined candidate does not, the answer passes through the candidate: both legs free,
+    the end refined; without ``via_unrefined`` the same scene gets another answer."""
+    vias = 0
+    for seed in range(1000, 1012):
+        for target, obstacles in _scenes(db, q_start, 5, seed):
+            res = O.reconfigure(db, q_start, target, obstacles, checker=checker)
+            if not res.ok or res.via is None:
+                continue
+            vias += 1
+            assert res.refined and res.position_error < 1e-3
+            assert checker.is_free(res.q, obstacles, 0.02)
+            assert not C.motion_free(db.robot, q_start, res.q, obstacles, 0.02, checker=checker)[0]
+            _assert_transition_free(checker, db.robot, q_start, res, obstacles)
+            direct = O.reconfigure(
+                db, q_start, target, obstacles, O.OMRMOptions(via_unrefined=False), checker
+            )
+            assert direct.via is None
+            assert not (direct.ok and np.array_equal(direct.q, res.q))
+    assert vias >= 1
 
 
 def test_refinement_brings_error_below_a_millimetre(db, checker, q_start):

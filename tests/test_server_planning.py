@@ -113,6 +113,7 @@ def test_reconfigure_returns_a_free_configuration_at_the_position(client, ur5e):
     assert out["joint_change"]["mean_abs_rad"] == pytest.approx(np.mean(np.abs(dq)), abs=1e-9)
     assert 1 <= out["checked"] <= out["candidates"] and out["world_version"] is None
     assert out["timings_ms"]["total"] > 0
+    assert out["via"] is None or len(out["via"]) == 6  # present, a configuration when given
     # Without the box the nearest candidate is (much) closer to the current configuration.
     free = client.post("/reconfigure", json={"position": GOAL, "q": PAPER_START_Q}).json()
     assert free["joint_change"]["rmse_rad"] < out["joint_change"]["rmse_rad"]

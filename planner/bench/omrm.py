@@ -44,7 +44,9 @@ Metrics (every method on the same queries, timed back to back per query):
   ``time_ms_median_excl_lookup``;
 - precision: ``position_error_m_max`` over every answer, ``position_error_m_max_refined``
   over the refined ones, ``last_resort`` (answers returned unrefined because no candidate
-  tried could be refined below 1 mm with a free end and transition: count, share, names);
+  tried could be refined below 1 mm with a free end and transition: count, share, names),
+  ``via_unrefined`` (answers whose transition passes through the unrefined candidate because
+  the straight motion to the refined one collides: names);
 - the literal paper-style OMRM (:func:`planner.omrm.reconfigure_literal`: full argsort, FCL
   on each ranked candidate in order, no refinement or transition check): ``speedup_vs_literal``
   = literal median / OMRM median, and ``same_answers``: OMRM with refinement and the
@@ -278,23 +280,27 @@ def person_sweep(db, checker: C.FclChecker, options: O.OMRMOptions | None = None
     return out
 
 
-def _independent_check(robot, checker: C.FclChecker, q0, q1, obstacles) -> tuple[bool, bool]:  # type: ignore[no-untyped-def]
-    """(collides, violates) for the end configuration and the transition, FCL only.
+def _independent_check(robot, checker: C.FclChecker, q0, res, obstacles) -> tuple[bool, bool]:  # type: ignore[no-untyped-def]
+    """(collides, violates) for the end configuration and the transition (through ``res.via``
+    when there is one), FCL only.
 
     The transition may start closer than d_s when a person came close (OMRM then only
     forbids coming closer than the start is), so its threshold is min(d_s, start) - 5 mm.
     """
     collides = violates = False
     trans_min = min(SAFETY, checker.distance(q0, obstacles)) - 0.005
-    ts = C.motion_samples(robot, q0, q1, 0.002)
-    for i, t in enumerate(ts):
-        q = q0 + t * (q1 - q0)
-        end = i == len(ts) - 1
-        d = checker.distance(q, obstacles)
-        if d < 0 or checker.self_collision(q) or C.plane_collision(robot, q)[0]:
-            collides = True
-        if d < (SAFETY if end else trans_min):
-            violates = True
+    path = [q0] if res.via is None else [q0, np.asarray(res.via)]
+    legs = list(zip(path, [*path[1:], np.asarray(res.q)], strict=True))
+    for leg, (a, b) in enumerate(legs):
+        ts = C.motion_samples(robot, a, b, 0.002)
+        for i, t in enumerate(ts):
+            q = a + t * (b - a)
+            end = leg == len(legs) - 1 and i == len(ts) - 1
+            d = checker.distance(q, obstacles)
+            if d < 0 or checker.self_collision(q) or C.plane_collision(robot, q)[0]:
+                collides = True
+            if d < (SAFETY if end else trans_min):
+                violates = True
     return collides, violates
 
 
@@ -386,6 +392,7 @@ def run(quick: bool = False) -> dict:
                 "joint_change_rad": res.joint_change_mean_abs,
                 "position_error_m": res.position_error,
                 "refined": res.refined,
+                "via": res.via is not None,
                 "raw_equals_literal": bool(agree),
                 "reason": res.reason,
             }
@@ -417,7 +424,7 @@ def run(quick: bool = False) -> dict:
     collisions = violations = 0
     for q, res in results + strict_results:
         if res.ok:
-            c, v = _independent_check(robot, checker, q.q_current, np.array(res.q), q.obstacles)
+            c, v = _independent_check(robot, checker, q.q_current, res, q.obstacles)
             collisions += int(c)
             violations += int(v)
     raw_end_collisions = sum(
@@ -463,6 +470,7 @@ def run(quick: bool = False) -> dict:
             "share_of_answers": len(last) / len(ok) if ok else math.nan,
             "queries": last,
         },
+        "via_unrefined": [q.name for q, r in results if r.ok and r.via is not None],
         "fallback_after_omrm_failure": {
             "queries": len(failed),
             "solved": fb_ok,

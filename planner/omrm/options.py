@@ -14,6 +14,7 @@ from planner.robot import RobotModel
 
 STAGES = ("lookup", "rmse", "rank", "collision", "refine", "transition", "total")
 PRECISION_M = 1e-3  # [m] a refined answer's tool position error is below this
+CLOSE_GOAL_M = 2.5e-4  # [m] the clearance goal of the second refinement pass (the first: GOAL_M, 1 mm)
 
 
 class CandidateSource(Protocol):
@@ -61,6 +62,9 @@ class OMRMOptions:
         coarse_samples: evenly spread samples of a candidate's transition checked before
             anything else is done with it (refinement, the full walk): a candidate whose
             transition certainly collides at one of them is skipped at once.
+        via_unrefined: when the straight motion to a refined configuration collides, pass
+            through the unrefined candidate instead (the motion to it and the small
+            refinement motion after it both checked); the answer then carries ``via``.
         require_refined: skip candidates that cannot be refined below 1 mm (with a free
             end and transition) instead of ever returning one unrefined.
         fcl_all_pairs: ask FCL about every capsule-obstacle pair of every candidate layer
@@ -86,6 +90,7 @@ class OMRMOptions:
     screen_budget: int | None = None
     coarse_samples: int = 12
     fcl_all_pairs: bool = False
+    via_unrefined: bool = True
     require_refined: bool = False
 
     def __post_init__(self) -> None:
@@ -143,6 +148,9 @@ class OMRMResult:
         fcl_checks: configurations FCL was asked about (transition samples included).
         transitions_skipped: FCL-free candidates skipped because their transition collides.
         transition_samples: transition walk work spent (see ``OMRMOptions.transition_budget``).
+        via: (6,) [rad] a configuration the motion passes through: the transition is
+            current -> ``via`` -> ``q``, each straight joint motion checked (the straight
+            motion current -> ``q`` collides). None: straight to ``q``.
     """
 
     ok: bool
@@ -159,3 +167,4 @@ class OMRMResult:
     fcl_checks: int = 0
     transitions_skipped: int = 0
     transition_samples: int = 0
+    via: np.ndarray | None = None

@@ -13,6 +13,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from planner.collision import (
+    COLLIDING,
     FREE,
     UNFINISHED,
     FclChecker,
@@ -27,7 +28,7 @@ from planner.refine import refine_clear
 from planner.screening import Screener
 
 from .common import _prepare, _result, _timings, _transition_safety, _verify_start, default_checker
-from .options import _DEFAULT_OPTIONS, PRECISION_M, CandidateSource, OMRMOptions, OMRMResult
+from .options import _DEFAULT_OPTIONS, CLOSE_GOAL_M, PRECISION_M, CandidateSource, OMRMOptions, OMRMResult
 
 
 def reconfigure(
@@ -72,9 +73,11 @@ def reconfigure(
     fallback: tuple[np.ndarray, float, int] | None = None  # last resort: unrefined, transition free
     after_fallback = 0
 
-    def finish(q: np.ndarray, error: float, rank: int, refined: bool) -> OMRMResult:
+    def finish(
+        q: np.ndarray, error: float, rank: int, refined: bool, via: np.ndarray | None = None
+    ) -> OMRMResult:
         return _result(
-            True, q, q_cur, error, C, checked, T, t0, rank=rank, refined=refined,
+            True, q, q_cur, error, C, checked, T, t0, rank=rank, refined=refined, via=via,
             fcl_checks=ch.queries - fcl_before, transitions_skipped=skipped, transition_samples=work,
         )  # fmt: skip
 
@@ -110,12 +113,12 @@ def reconfigure(
     budget = opts.transition_budget or 0
     step = opts.max_step_m
 
-    def walk(q_end: np.ndarray) -> int:
-        """Full transition walk q_cur -> q_end within what is left of the budget."""
+    def walk(q_end: np.ndarray, q_from: np.ndarray = q_cur) -> int:
+        """Full transition walk q_from -> q_end within what is left of the budget."""
         nonlocal work
         t = perf()
         v = check_motion(
-            robot, q_cur, q_end, ob, trans_safety, step, ch, budget=max(budget - work, 1) if budget else 0
+            robot, q_from, q_end, ob, trans_safety, step, ch, budget=max(budget - work, 1) if budget else 0
         )
         work += v.samples
         T["transition"] += (perf() - t) * 1e3
@@ -175,12 +178,18 @@ def reconfigure(
                     skipped += 1
                     continue
         first = False
+        raw_status = -1  # the walk q_cur -> q_raw: not walked yet
         if opts.refine:
             t = perf()
             q_ref, err_ref, clear, _ = refine_clear(
                 robot, q_raw, x, ob, d_s, tol_m=opts.refine_tol_m, iters=opts.refine_iters,
                 damping=opts.refine_damping,
             )  # fmt: skip
+            if clear and err_ref >= PRECISION_M:  # held off by a clearance goal: closer to d_s
+                q_ref, err_ref, clear, _ = refine_clear(
+                    robot, q_ref, x, ob, d_s, tol_m=opts.refine_tol_m, iters=opts.refine_iters,
+                    damping=opts.refine_damping, goal_m=CLOSE_GOAL_M,
+                )  # fmt: skip
             ok = (
                 clear
                 and err_ref < PRECISION_M
@@ -188,14 +197,27 @@ def reconfigure(
                 and free_config(robot, q_ref, ob, d_s, ch, all_pairs=opts.fcl_all_pairs)
             )
             T["refine"] += (perf() - t) * 1e3
+            via = None
             if ok and opts.transition_check:
                 status = walk(q_ref)
-                if status == UNFINISHED:
+                if status == COLLIDING and opts.via_unrefined:
+                    # The straight motion to the refined configuration collides: pass through
+                    # the unrefined one (its own motion checked), then make the small
+                    # refinement motion (checked too).
+                    raw_status = walk(q_raw)
+                    status = walk(q_ref, q_raw) if raw_status == FREE else raw_status
+                    via = q_raw
+                if status == UNFINISHED or raw_status == UNFINISHED:
                     return fail(budget_reason)
                 ok = status == FREE
             if ok:
-                return finish(q_ref, err_ref, rank, True)
-            if coarse_pending and coarse(q_raw):
+                if via is not None:
+                    via.setflags(write=False)
+                return finish(q_ref, err_ref, rank, True, via)
+            if raw_status == COLLIDING:
+                skipped += 1
+                continue
+            if coarse_pending and raw_status != FREE and coarse(q_raw):
                 skipped += 1
                 continue
             if opts.require_refined:
@@ -205,7 +227,7 @@ def reconfigure(
                 continue
         # Unrefined: the answer (refinement off) or, the first time a candidate cannot be
         # refined, the last resort kept in reserve.
-        status = walk(q_raw) if opts.transition_check else FREE
+        status = (raw_status if raw_status >= 0 else walk(q_raw)) if opts.transition_check else FREE
         if status == UNFINISHED:
             return fail(budget_reason)
         if status != FREE:

@@ -133,6 +133,7 @@ def _reconfigure(body: ReconfigureRequest, planner: HybridPlanner, world: World)
         checked=res.checked,
         rank=res.rank,
         refined=res.refined,
+        via=None if res.via is None else res.via.tolist(),
         timings_ms=dict(res.timings_ms),
         world_version=version,
     )

@@ -73,6 +73,10 @@ class ReconfigureResponse(BaseModel):
     checked: int = Field(description="ranked candidates examined (the answer included)")
     rank: int | None = Field(description="the answer's place in the RMSE ranking (0: nearest)")
     refined: bool
+    via: list[float] | None = Field(
+        description="a configuration to pass through on the way to q [rad] (the straight motion to q "
+        "collides; both legs are checked); null: move straight to q"
+    )
     timings_ms: dict[str, float] = Field(description="per stage and total [ms]")
     world_version: int | None = Field(description="live world version used; null: the request's obstacles")
 
