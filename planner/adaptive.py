@@ -84,6 +84,10 @@ class AdaptiveOptions:
         return_step_rad: on the way back to the nominal solution, each waypoint's target
             moves at most this much [rad] (largest joint) further towards it than the eq. 5
             step would: the return rides along the path instead of stopping the arm.
+        ahead_fractions: a reconfiguration also asks OMRM for the waypoints the tool could
+            reach, at these fractions of its full speed, in the time the joint motion of the
+            reconfiguration at the current waypoint takes (:mod:`planner.ahead`), and takes
+            the one expected to reach the goal first; () reconfigures at the current waypoint.
         params: the ISO/TS 15066 constants; None takes the robot's ``safety:`` settings.
     """
 
@@ -93,6 +97,7 @@ class AdaptiveOptions:
     creep_speed_mps: float = 0.05
     hold_s: float = 0.2
     return_step_rad: float = 0.05
+    ahead_fractions: tuple[float, ...] = (1.0, 0.5)
     params: SeparationParams | None = None
 
     def __post_init__(self) -> None:

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from planner import adaptive, astar, collision, fallback, omrm
+from planner import adaptive, ahead, astar, collision, fallback, omrm
 from planner import kinematics as K
 from planner.astar import GridSpec, PathResult
 from planner.database import ConfigurationDatabase
@@ -492,21 +492,15 @@ class Session:
                 self.targets = [q_ik]
                 return True
         t0 = time.perf_counter()
-        res = None
-        if self.adaptive and self.o.adaptive.hysteresis_m > 0:
-            # Pick with more clearance than the trigger needs, so the new family stays safe.
-            # (Trying a wider pick first, with room to pass the person at full speed, changed
-            # nothing on the shipped scenarios: such candidates are far away in joint space,
-            # and reaching them costs more than the slower pass; it only tripled OMRM's time.)
-            wide = replace(
-                self.o.omrm, safety_distance=self.o.omrm.safety_distance + self.o.adaptive.hysteresis_m
-            )
-            res = omrm.reconfigure(self.p.database, self.q, x, obstacles, wide, checker=self.checker)
-        if res is None or not res.ok:
-            res = omrm.reconfigure(self.p.database, self.q, x, obstacles, self.o.omrm, checker=self.checker)
+        res = self._omrm_pick(x, obstacles)
+        k0 = self.k
+        if self.adaptive and res.ok and res.q is not None:
+            res = self._reach_ahead(res, obstacles)
         ms = (time.perf_counter() - t0) * 1e3
         self.omrm_ms.append(ms)
         if res.ok and res.q is not None:
+            for i in range(k0 + 1, self.k + 1):  # waypoints the reconfiguration skips
+                self.q_nominal = self._ik_step(self.waypoints[i], self.q_nominal)
             self.targets = [res.q]
             self.reconfigured, self.returning = True, False
             self._emit(
@@ -539,6 +533,50 @@ class Session:
             t, f"no safe configuration for waypoint {self.k}: OMRM: {res.reason}; fallback: {fb.reason}"
         )
         return False
+
+    def _omrm_pick(self, x: np.ndarray, obstacles: collision.ObstacleSet) -> omrm.OMRMResult:
+        """OMRM for the tool position ``x`` (3,) [m] from the current configuration."""
+        if self.adaptive and self.o.adaptive.hysteresis_m > 0:
+            # Pick with more clearance than the trigger needs, so the new family stays safe.
+            # (Trying a wider pick first, with room to pass the person at full speed, changed
+            # nothing on the shipped scenarios: such candidates are far away in joint space,
+            # and reaching them costs more than the slower pass; it only tripled OMRM's time.)
+            wide = replace(
+                self.o.omrm, safety_distance=self.o.omrm.safety_distance + self.o.adaptive.hysteresis_m
+            )
+            res = omrm.reconfigure(self.p.database, self.q, x, obstacles, wide, checker=self.checker)
+            if res.ok:
+                return res
+        return omrm.reconfigure(self.p.database, self.q, x, obstacles, self.o.omrm, checker=self.checker)
+
+    def _reach_ahead(self, res: omrm.OMRMResult, obstacles: collision.ObstacleSet) -> omrm.OMRMResult:
+        """The reconfiguration to use instead of ``res`` (the one for waypoint k): OMRM's pick
+        for a waypoint ahead, reached while the tool advances along the path
+        (:mod:`planner.ahead`), when it keeps the tool in the A* corridor and is expected to
+        reach the goal sooner. Sets ``self.k`` to the waypoint the returned one reaches."""
+        assert self.waypoints is not None and res.q is not None
+        wp, k, tool = self.waypoints, self.k, self.tool()
+        w, v = self.o.max_joint_speed, self.o.max_tool_speed
+        t_k = ahead.motion_time(self.robot, self.q, res.q, w, v)
+        best, best_j = res, k
+        best_cost = t_k - ahead.path_length(tool, wp[k : k + 1]) / v
+        tried = {k}
+        for frac in self.o.adaptive.ahead_fractions:
+            j = ahead.index_within(tool, wp, k, frac * v * t_k)
+            if j in tried:
+                continue
+            tried.add(j)
+            r = self._omrm_pick(wp[j], obstacles)
+            if not r.ok or r.q is None:
+                continue
+            corridor = np.vstack([tool[None, :], wp[k : j + 1]])
+            if ahead.corridor_deviation(self.robot, self.q, r.q, corridor) > self.o.ee_clearance:
+                continue
+            cost = ahead.motion_time(self.robot, self.q, r.q, w, v) - ahead.path_length(tool, wp[k : j + 1]) / v
+            if cost < best_cost:
+                best, best_j, best_cost = r, j, cost
+        self.k = best_j
+        return best
 
     def _hold(self, t: float, reason: str) -> None:
         """Hold still. One ``hold`` event per protective stop (and per change of its cause:

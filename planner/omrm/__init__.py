@@ -44,7 +44,12 @@ a. refinement (:func:`planner.refine.refine_clear`): damped-least-squares steps 
    pushed back above their floors with the 2 redundant joints of the position task. A
    refined configuration counts when its error is below ``PRECISION_M`` (1 mm), layer (a)
    plus FCL on the open pairs find it free and (with the transition check) its transition
-   is free. When a candidate cannot be refined so, the next-ranked candidates are tried
+   is free. A refinement that ends clear but above 1 mm (held off the target by its 1 mm
+   clearance goal) gets a second pass with a ``CLOSE_GOAL_M`` (0.25 mm) goal. When the
+   straight motion to the refined configuration collides but the one to the unrefined
+   candidate does not, the transition passes through the candidate and then makes the small
+   refinement motion, both legs walked (``via_unrefined``; the answer's ``via``). When a
+   candidate cannot be refined so, the next-ranked candidates are tried
    (up to ``refine_lookahead`` more collision-free ones); only when none of them can be
    either, the first such candidate is returned unrefined (``refined=False``, error up to
    zeta) as the last resort. With ``require_refined`` there is no last resort;
