@@ -72,7 +72,9 @@ def test_refinement_is_precise_and_free_where_plain_dls_collides(db, checker, ed
     good = 0
     for target, ob, q_raw, raw_error in edge_cases:
         assert raw_error > 1e-3  # the database answer alone is not precise
-        q, err, clear, _ = RF.refine_clear(db.robot, q_raw, target, C.ObstacleSet.from_obstacles([ob]), D_S)
+        q, err, clear, _, _ = RF.refine_clear(
+            db.robot, q_raw, target, C.ObstacleSet.from_obstacles([ob]), D_S
+        )
         assert err == pytest.approx(np.linalg.norm(K.tool_position(db.robot, q)[0] - target), abs=1e-12)
         assert q[5] == q_raw[5]  # theta6 is kept
         if clear:  # a claim of the conservative layer: FCL must agree
@@ -101,7 +103,7 @@ def test_without_obstacles_it_is_plain_dls(db, q_start, rng):
         target = X0 + rng.uniform(-0.008, 0.008, 3)
         q_plain, e_plain = O.refine_configuration(db.robot, q_start, target, tol_m=1e-6, iters=20)
         none = C.ObstacleSet.from_obstacles([])
-        q, err, clear, _ = RF.refine_clear(db.robot, q_start, target, none, D_S, tol_m=1e-6)
+        q, err, clear, _, _ = RF.refine_clear(db.robot, q_start, target, none, D_S, tol_m=1e-6)
         assert clear and err < 1e-6 and e_plain < 1e-6
         np.testing.assert_allclose(q, q_plain, atol=1e-7)
 
@@ -152,3 +154,32 @@ def test_constraint_values_match_the_conservative_layer(db, q_start, rng):
         expected = S[:, :, 2].min(axis=1) - ra.radius - robot.mounting_plane_z
         np.testing.assert_allclose(heights[ra.plane_checked], expected[ra.plane_checked], atol=1e-12)
         assert np.all(np.isinf(heights[~ra.plane_checked]))
+
+
+@pytest.mark.parametrize("kind", ["box", "capsule", "sphere"])
+def test_margin_never_exceeds_the_fcl_clearance(db, checker, q_start, kind):
+    """The margin refine_clear reports (OMRM skips FCL when it is >= TOL_M) is a lower bound of
+    the FCL clearance above d_s at the returned configuration, capped at ACTIVATION_M."""
+    rng = np.random.default_rng(11)
+    robot, proved = db.robot, 0
+    for _ in range(150):
+        q = q_start + rng.uniform(-0.6, 0.6, 6)
+        S = K.capsule_segments(robot, q)[0]
+        k = rng.integers(len(S))
+        centre = S[k, 0] + rng.uniform() * (S[k, 1] - S[k, 0]) + rng.uniform(-0.15, 0.15, 3)
+        size = {"box": {"size": rng.uniform(0.03, 0.3, 3)}, "sphere": {"radius": 0.05}}.get(
+            kind, {"radius": 0.05, "length": 0.3}
+        )
+        ob = make_obstacle("o", kind, centre, rng.normal(size=4), **size)
+        x = K.tool_position(robot, q)[0]
+        q_out, _, clear, steps, margin = RF.refine_clear(
+            robot, q, x, C.ObstacleSet.from_obstacles([ob]), D_S, iters=0
+        )
+        assert steps == 0 and np.array_equal(q_out, q)
+        assert margin <= RF.ACTIVATION_M
+        d = checker.distance(q, [ob])  # -1 when in contact
+        assert margin < 0.0 if d < 0.0 else margin <= d - D_S + 1e-9
+        if clear and margin >= C.TOL_M:
+            proved += 1
+            assert checker.is_free(q, [ob], D_S)
+    assert proved >= 3

@@ -15,6 +15,7 @@ import numpy as np
 from planner.collision import (
     COLLIDING,
     FREE,
+    TOL_M,
     UNFINISHED,
     FclChecker,
     ObstacleSet,
@@ -181,20 +182,25 @@ def reconfigure(
         raw_status = -1  # the walk q_cur -> q_raw: not walked yet
         if opts.refine:
             t = perf()
-            q_ref, err_ref, clear, _ = refine_clear(
+            q_ref, err_ref, clear, _, margin = refine_clear(
                 robot, q_raw, x, ob, d_s, tol_m=opts.refine_tol_m, iters=opts.refine_iters,
                 damping=opts.refine_damping,
             )  # fmt: skip
             if clear and err_ref >= PRECISION_M:  # held off by a clearance goal: closer to d_s
-                q_ref, err_ref, clear, _ = refine_clear(
+                q_ref, err_ref, clear, _, margin = refine_clear(
                     robot, q_ref, x, ob, d_s, tol_m=opts.refine_tol_m, iters=opts.refine_iters,
                     damping=opts.refine_damping, goal_m=CLOSE_GOAL_M,
                 )  # fmt: skip
+            # ``clear`` with a margin of TOL_M is layer (a)'s FREE verdict (FCL cannot
+            # overturn it); below that margin FCL decides the open pairs.
             ok = (
                 clear
                 and err_ref < PRECISION_M
                 and (cone is None or bool(forward(robot, q_ref)[2][0] @ cone[0] >= cone[1] - 1e-12))
-                and free_config(robot, q_ref, ob, d_s, ch, all_pairs=opts.fcl_all_pairs)
+                and (
+                    (margin >= TOL_M and not opts.fcl_all_pairs)
+                    or free_config(robot, q_ref, ob, d_s, ch, all_pairs=opts.fcl_all_pairs)
+                )
             )
             T["refine"] += (perf() - t) * 1e3
             via = None

@@ -36,12 +36,12 @@ def _segments_from_frames(F, cap_frame, cap_a, cap_b, segs):  # type: ignore[no-
         _capsule_segment(F, cap_frame, cap_a, cap_b, k, one)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _constraint(c, segs, cap_radius, plane_checked, plane_z, self_pairs, ob, safety, cutoff):  # type: ignore[no-untyped-def]
     """Value [m] of constraint c above its floor (>= cutoff when it is farther than that).
 
     c < K M: capsule k = c // M and obstacle m = c % M, layer (a)'s lower bound - r_k - d_s;
-    then the P self pairs (capsule distance); then the K capsules' height above the plane
+    then the P self pairs (capsule distance, or a lower bound of it when that is >= cutoff); then the K capsules' height above the plane
     (+inf for capsules that are not plane-checked).
     """
     kind, center, rot, half, radius, bound, seg_a, seg_b = ob
@@ -61,6 +61,17 @@ def _constraint(c, segs, cap_radius, plane_checked, plane_z, self_pairs, ob, saf
     if c < P:
         u, v = self_pairs[c, 0], self_pairs[c, 1]
         a, b, e, f = segs[u, 0], segs[u, 1], segs[v, 0], segs[v, 1]
+        # Far apart (most pairs): |midpoints| - half lengths bounds the distance from below.
+        mx, my, mz = (
+            0.5 * (a[0] + b[0] - e[0] - f[0]),
+            0.5 * (a[1] + b[1] - e[1] - f[1]),
+            0.5 * (a[2] + b[2] - e[2] - f[2]),
+        )
+        hu = 0.5 * math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (b[2] - a[2]) ** 2)
+        hv = 0.5 * math.sqrt((f[0] - e[0]) ** 2 + (f[1] - e[1]) ** 2 + (f[2] - e[2]) ** 2)
+        lb = math.sqrt(mx * mx + my * my + mz * mz) - hu - hv - cap_radius[u] - cap_radius[v]
+        if lb >= cutoff:
+            return lb
         d = segment_segment(a[0], a[1], a[2], b[0], b[1], b[2], e[0], e[1], e[2], f[0], f[1], f[2])
         return d - cap_radius[u] - cap_radius[v]
     k = c - P
@@ -124,7 +135,7 @@ def _evaluate(q, x, rb, ob, safety, cutoff, goals, F, p, J, segs, value):  # typ
 def _refine_clear_kernel(  # type: ignore[no-untyped-def]
     rb, ob, safety, q0, x, joints, iters, tol, lam, goals, activation, max_step_m, max_dq, lower, upper,
 ):  # fmt: skip
-    """Collision-aware DLS (see the module docstring); returns (q, error [m], clear, steps).
+    """Collision-aware DLS (see the module docstring); returns (q, error [m], clear, steps, margin [m]).
 
     ``rb``: the robot arrays (origins, axes, tool_T, cap_frame, cap_a, cap_b, cap_radius,
     plane_checked, plane_z, self_pairs). ``goals``: (obstacle pairs, self pairs and plane)
@@ -265,10 +276,13 @@ def _refine_clear_kernel(  # type: ignore[no-untyped-def]
     for j in range(n):
         if q[j] < lower[j] or q[j] > upper[j]:
             clear = False
+    margin = activation
     for c in range(NC):
         if value[c] < 0.0:
             clear = False
-    return q, err, clear, steps
+        if c < KM and value[c] < margin:
+            margin = value[c]
+    return q, err, clear, steps, margin
 
 
 @functools.lru_cache(maxsize=64)
@@ -290,7 +304,7 @@ def refine_clear(
     damping: float = 1e-3,
     goal_m: float = GOAL_M,
     joints: tuple[int, ...] = (0, 1, 2, 3, 4),
-) -> tuple[np.ndarray, float, bool, int]:
+) -> tuple[np.ndarray, float, bool, int, float]:
     """Bring the tool point of ``q`` (6,) [rad] onto ``target`` (3,) [m] while keeping clear.
 
     Args:
@@ -302,19 +316,23 @@ def refine_clear(
         joints: the joints moved (0-based; theta6 never moves the tool point).
 
     Returns:
-        (q (6,) [rad], tool position error [m], clear, steps): ``clear`` when every
+        (q (6,) [rad], tool position error [m], clear, steps, margin): ``clear`` when every
         capsule-obstacle lower bound is >= d_s, no self pair overlaps, every plane-checked
         capsule is above the mounting plane and every joint is within its limits at the
-        returned q (a claim of the conservative layer; the caller confirms it with FCL).
+        returned q (a claim of the conservative layer). ``margin`` [m]: the smallest
+        capsule-obstacle lower bound minus radius minus d_s at q (``ACTIVATION_M`` when
+        every pair is farther); ``clear`` with ``margin >= TOL_M`` is layer (a)'s FREE
+        verdict, which FCL cannot overturn (:func:`planner.collision.free_config` would
+        return True without asking it).
     """
     rb = _robot_tuple(robot)
-    out, err, clear, steps = _refine_clear_kernel(
+    out, err, clear, steps, margin = _refine_clear_kernel(
         rb, obstacles.packed, float(safety), np.ascontiguousarray(q, dtype=np.float64),
         np.ascontiguousarray(target, dtype=np.float64), _joint_index(joints), int(iters), float(tol_m),
         float(damping), _goals(float(goal_m)), ACTIVATION_M, MAX_POSITION_STEP_M, MAX_JOINT_STEP_RAD,
         robot.lower, robot.upper,
     )  # fmt: skip
-    return out, float(err), bool(clear), int(steps)
+    return out, float(err), bool(clear), int(steps), float(margin)
 
 
 @functools.lru_cache(maxsize=8)
