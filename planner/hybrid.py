@@ -501,7 +501,9 @@ class Session:
         if res.ok and res.q is not None:
             for i in range(k0 + 1, self.k + 1):  # waypoints the reconfiguration skips
                 self.q_nominal = self._ik_step(self.waypoints[i], self.q_nominal)
-            self.targets = [res.q]
+            # OMRM checked its transition through ``via`` when it gives one (the straight
+            # motion to res.q may collide): follow that path, not the straight line.
+            self.targets = [res.q] if res.via is None else [np.asarray(res.via, dtype=float), res.q]
             self.reconfigured, self.returning = True, False
             self._emit(
                 "reconfigure",
@@ -572,7 +574,9 @@ class Session:
             corridor = np.vstack([tool[None, :], wp[k : j + 1]])
             if ahead.corridor_deviation(self.robot, self.q, r.q, corridor) > self.o.ee_clearance:
                 continue
-            cost = ahead.motion_time(self.robot, self.q, r.q, w, v) - ahead.path_length(tool, wp[k : j + 1]) / v
+            cost = (
+                ahead.motion_time(self.robot, self.q, r.q, w, v) - ahead.path_length(tool, wp[k : j + 1]) / v
+            )
             if cost < best_cost:
                 best, best_j, best_cost = r, j, cost
         self.k = best_j
