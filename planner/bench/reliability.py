@@ -57,6 +57,8 @@ MAX_REQUESTS_PER_S = 2_000
 NOMINAL_PERIOD_MS = 20.0
 TARGETS = {"http_5xx": 0, "control_period_ms_p99": 2 * NOMINAL_PERIOD_MS, "reconfigure_ms_p99": 20.0}
 OFFERED_HZ = 5.0  # the open-loop phase: requests/s per client (20 clients: 100/s)
+PROBE_HZ = 20.0  # GET /health beside the clients: the floor of a request's latency
+IDLE_S = 10.0  # the probe alone against the idle service first (no feed, no task, no client)
 SOAK_SAMPLE_S = 5.0
 SOAK_WARM_UP_S = 60.0
 REPORT = Path(__file__).resolve().parents[2] / "RELIABILITY.md"
@@ -207,6 +209,8 @@ async def _load(
     *,
     rate_hz: float | None = None,
     rss_every_s: float | None = None,
+    background: bool = True,
+    clients: int = CLIENTS,
 ) -> dict[str, Any]:
     """``CLIENTS`` clients alternating /reconfigure and /path for ``duration`` s beside the feed and tasks.
 
@@ -217,16 +221,22 @@ async def _load(
             scheduled time (a client still waiting for its previous answer sends late, and that
             wait is part of the latency: no coordinated omission).
         rss_every_s: also sample the service's VmRSS this often: ``rss`` = [(t [s], MiB), ...].
+        background: run the feed and the tasks (False: the service idle but for the probe).
+        clients: how many planning clients (0: only the probe).
+
+    Beside the clients a probe sends ``GET /health`` (answered in the event loop, no
+    planning) every ``1 / PROBE_HZ`` s on a fixed schedule: ``latencies["/health"]`` is what a
+    trivial request waits under the same conditions, the floor of any request's latency.
     """
     import httpx
 
     stop = asyncio.Event()
     counts = {"feed_frames": 0, "tasks": 0}
-    background = asyncio.create_task(_background(svc, stop, counts))
+    feeder = asyncio.create_task(_background(svc, stop, counts)) if background else None
     await asyncio.sleep(0.5)  # the feed and the first task are going
     async with httpx.AsyncClient(base_url=svc.url, timeout=30) as http:
         await http.delete("/stats")
-    latencies: dict[str, list[float]] = {"/reconfigure": [], "/path": []}
+    latencies: dict[str, list[float]] = {"/reconfigure": [], "/path": [], "/health": []}
     statuses: dict[int, int] = {}
     planner_ms: list[float] = []
     rss: list[tuple[float, float]] = []
@@ -264,6 +274,25 @@ async def _load(
         finally:
             await http.close()
 
+    async def probe() -> None:
+        http = LeanHttp("127.0.0.1", int(svc.port))
+        next_t = t_start
+        try:
+            for _ in range(int(duration * PROBE_HZ) + 1):
+                await asyncio.sleep(max(0.0, next_t - time.monotonic()))
+                if time.monotonic() >= deadline:
+                    break
+                t0 = next_t - time.monotonic() + time.perf_counter()  # the scheduled time
+                next_t += 1.0 / PROBE_HZ
+                try:
+                    status, _ = await http.request("GET", "/health")
+                except (OSError, asyncio.IncompleteReadError, TimeoutError, ValueError):
+                    continue
+                if status == 200:
+                    latencies["/health"].append((time.perf_counter() - t0) * 1e3)
+        finally:
+            await http.close()
+
     async def sample_rss() -> None:
         assert rss_every_s is not None
         while time.monotonic() < deadline:
@@ -275,7 +304,7 @@ async def _load(
     sampler = asyncio.create_task(sample_rss()) if rss_every_s else None
     cpu0, own0 = svc.cpu_seconds(), time.process_time()
     t0 = time.monotonic()
-    await asyncio.gather(*(client(k) for k in range(CLIENTS)))
+    await asyncio.gather(probe(), *(client(k) for k in range(clients)))
     elapsed = time.monotonic() - t0
     cpu1, own1 = svc.cpu_seconds(), time.process_time()
     if sampler is not None:
@@ -283,7 +312,8 @@ async def _load(
     async with httpx.AsyncClient(base_url=svc.url, timeout=30) as http:
         stats = (await http.get("/stats")).json()
     stop.set()
-    await background
+    if feeder is not None:
+        await feeder
     total = sum(statuses.values()) + errors
     return {
         "elapsed_s": elapsed,
@@ -442,6 +472,8 @@ def _metrics(load: dict[str, Any], prefix: str = "") -> dict[str, Any]:
         f"{prefix}reconfigure_planner_ms_p99": _pct(load["planner_ms"], 99),
         f"{prefix}path_ms_p50": _pct(lat["/path"], 50),
         f"{prefix}path_ms_p99": _pct(lat["/path"], 99),
+        f"{prefix}health_ms_p50": _pct(lat["/health"], 50),
+        f"{prefix}health_ms_p99": _pct(lat["/health"], 99),
         f"{prefix}control_period_ms_p99": load["stats"]["period_ms"]["p99"],
         f"{prefix}service_cpu_ms_per_request": None if cpu is None else 1e3 * cpu / max(n, 1),
         f"{prefix}generator_cores": load["generator_cpu_s"] / load["elapsed_s"],
@@ -464,6 +496,7 @@ def run(quick: bool = False, rate: float = OFFERED_HZ, soak: float | None = None
     with ServiceProcess(env=env, timeout=300) as svc:
         time.sleep(0.5)
         rss_before = rss_mb(svc.pid)
+        idle = asyncio.run(_load(svc, IDLE_S if not quick else 2.0, background=False, clients=0))
         load = asyncio.run(_load(svc, duration))
         rss_after_load = rss_mb(svc.pid)
         offered = asyncio.run(_load(svc, duration, rate_hz=rate)) if rate > 0 else None
@@ -486,6 +519,8 @@ def run(quick: bool = False, rate: float = OFFERED_HZ, soak: float | None = None
         "tick_ms_p99": stats["tick_ms"]["p99"],
         "feed_frames": load["feed_frames"],
         "tasks_run": load["tasks"],
+        "idle_health_ms_p50": _pct(idle["latencies"]["/health"], 50),
+        "idle_health_ms_p99": _pct(idle["latencies"]["/health"], 99),
         "rss_mb_before": rss_before,
         "rss_mb_after_load": rss_after_load,
         "rss_mb_after": rss_after,
@@ -630,6 +665,14 @@ def figures_markdown(result: dict[str, Any]) -> str:
             "",
         ),
     ]
+    rows.append(
+        (
+            "GET /health p50 / p99 (the probe: a request with no planning): idle service / saturated",
+            f"{_fmt(m.get('idle_health_ms_p50'), ' ms')} / {_fmt(m.get('idle_health_ms_p99'), ' ms')}; "
+            f"{_fmt(m.get('health_ms_p50'), ' ms')} / {_fmt(m.get('health_ms_p99'), ' ms')}",
+            "",
+        )
+    )
     if m.get("service_cpu_ms_per_request") is not None:
         rows.append(
             (
@@ -650,6 +693,11 @@ def figures_markdown(result: dict[str, Any]) -> str:
             (
                 "POST /reconfigure p50 / p99 at that offered load (not the target's measure)",
                 f"{_fmt(m['offered_reconfigure_ms_p50'], ' ms')} / {_fmt(m['offered_reconfigure_ms_p99'], ' ms')}",
+                "",
+            ),
+            (
+                "GET /health p50 / p99 at that offered load (the floor)",
+                f"{_fmt(m.get('offered_health_ms_p50'), ' ms')} / {_fmt(m.get('offered_health_ms_p99'), ' ms')}",
                 "",
             ),
             (
