@@ -7,8 +7,11 @@ router = APIRouter(tags=["service"])
 
 
 @router.get("/health")
-def health(rt: RuntimeDep) -> HealthResponse:
-    """Liveness and a summary: robot, database, world version, obstacle feed age."""
+async def health(rt: RuntimeDep) -> HealthResponse:
+    """Liveness and a summary: robot, database, world version, obstacle feed age.
+
+    Answered in the event loop (no worker thread): it only reads snapshots, so a liveness probe
+    does not queue behind the thread pool under load."""
     snap = rt.world.snapshot()
     return HealthResponse(
         status="ok",
