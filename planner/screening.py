@@ -21,6 +21,7 @@ Units: [rad], [m].
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -34,7 +35,7 @@ from planner.collision import (
     ObstacleSet,
     _capsule_segment,
     _classify_hinted,
-    _joint_step,
+    _joint_step_cs,
     _pair_collides,
     robot_arrays,
 )
@@ -46,13 +47,15 @@ from planner.robot import RobotModel
 def _screen_kernel(  # type: ignore[no-untyped-def]
     idx, words, psi, grid, phi, key, perm, bstart, state, limit, q_cur, lower, upper, origins, axes, cap_frame, cap_a, cap_b, tool_T,
     cap_radius, plane_checked, plane_z, self_pairs, ob, safety, tol, hit_margin, use_cone, cone_axis, cone_cos,
-    hint, q_out, undecided,
+    hint, q_out, undecided, cos_sin,
 ):  # fmt: skip
     """Advance ``state`` = [position in perm, sorted buckets] to the next candidate worth FCL.
 
     Returns (candidate index or -1 when perm[:limit] is used up, layer (a) verdict). The
     candidate's configuration is written to ``q_out`` (n,), its open pairs to
-    ``undecided[0]`` (K, M).
+    ``undecided[0]`` (K, M). ``cos_sin`` (2, len(grid)): the grid angles' cosines and sines
+    (joints 2..5 take grid values, moved by multiples of 2 pi, which leave both unchanged),
+    so the FK computes only theta1's and the kept joints' own.
     """
     n = q_cur.shape[0]
     m = 5
@@ -62,6 +65,10 @@ def _screen_kernel(  # type: ignore[no-untyped-def]
     for r in range(4):
         F[0, r, r] = 1.0
     segs = np.empty((1, K, 2, 3))
+    cs = np.empty((2, n))  # this candidate's joint cosines and sines
+    for j in range(m, n):  # the kept joints: the same for every candidate
+        cs[0, j], cs[1, j] = math.cos(q_cur[j]), math.sin(q_cur[j])
+    gcos, gsin = cos_sin[0], cos_sin[1]
     pos, sorted_buckets = state[0], state[1]
     end = min(limit, perm.shape[0])
     while pos < end:
@@ -73,6 +80,11 @@ def _screen_kernel(  # type: ignore[no-untyped-def]
             q_out[j] = _nearest(raw[j], q_cur[j], lower[j], upper[j])
         for j in range(m, n):
             q_out[j] = q_cur[j]
+        w = words[idx[i]]
+        cs[0, 0], cs[1, 0] = math.cos(q_out[0]), math.sin(q_out[0])
+        for j in range(1, m):
+            g = (w >> (8 * (j - 1))) & 255
+            cs[0, j], cs[1, j] = gcos[g], gsin[g]
         # Lazy FK: the frames up to the hinted capsule's, then that capsule-obstacle pair; the
         # rest of the chain only when the pair does not prove a collision.
         hk, hm = hint[0], hint[1]
@@ -80,12 +92,12 @@ def _screen_kernel(  # type: ignore[no-untyped-def]
         if hk >= 0:
             done = cap_frame[hk]
             for j in range(done):
-                _joint_step(origins, axes, q_out, F, j)
+                _joint_step_cs(origins, axes, cs[0, j], cs[1, j], F, j)
             _capsule_segment(F, cap_frame, cap_a, cap_b, hk, segs)
             if _pair_collides(segs, 0, hk, hm, cap_radius, ob, safety, tol, hit_margin):
                 continue
         for j in range(done, n):
-            _joint_step(origins, axes, q_out, F, j)
+            _joint_step_cs(origins, axes, cs[0, j], cs[1, j], F, j)
         for k in range(K):
             _capsule_segment(F, cap_frame, cap_a, cap_b, k, segs)
         status = _classify_hinted(
@@ -145,6 +157,7 @@ class Screener:
         self.robot = robot
         self._ra = robot_arrays(robot)
         self._src = (index, joints.words, joints.psi, joints.grid, float(joints.phi))
+        self._cos_sin = joints.grid_cos_sin
         self.q_cur = q_cur
         self.ob = ob
         self.safety = float(safety)
@@ -192,7 +205,7 @@ class Screener:
                 robot.upper, ra.origins, ra.axes, ra.cap_frame, ra.cap_a, ra.cap_b, ra.last_T_tool, ra.radius,
                 ra.plane_checked, float(robot.mounting_plane_z), ra.self_pairs, self.ob.packed, self.safety,
                 TOL_M, HIT_MARGIN_M, self._use_cone, self._cone_axis, self._cone_cos, self._hint, self.q,
-                self.undecided,
+                self.undecided, self._cos_sin,
             )  # fmt: skip
             self.screened = int(self._state[0])  # perm positions are ranks
             if i >= 0:

@@ -88,6 +88,7 @@ from .fcl_checker import FclChecker, free_config
 from .fk import _capsule_segment as _capsule_segment
 from .fk import _chain as _chain
 from .fk import _joint_step as _joint_step
+from .fk import _joint_step_cs as _joint_step_cs
 from .fk import forward, robot_arrays, segments
 from .motion import FCL_SAMPLE_COST, MotionVerdict, check_motion, coarse_collides, motion_free, motion_samples
 from .obstacle_set import KIND_CODE, ObstacleSet, check_safety

@@ -85,8 +85,13 @@ def _joint_step(origins, axes, q, F, j):  # type: ignore[no-untyped-def]
 
     Both factors have the bottom row (0, 0, 0, 1), so only the top 3 x 4 block is multiplied.
     """
+    _joint_step_cs(origins, axes, math.cos(q[j]), math.sin(q[j]), F, j)
+
+
+@njit(cache=True, inline="always")
+def _joint_step_cs(origins, axes, c, s, F, j):  # type: ignore[no-untyped-def]
+    """:func:`_joint_step` from the joint angle's cosine ``c`` and sine ``s`` (tabulated angles)."""
     x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
-    c, s = math.cos(q[j]), math.sin(q[j])
     C = 1.0 - c
     r00, r01, r02 = c + x * x * C, x * y * C - z * s, x * z * C + y * s
     r10, r11, r12 = y * x * C + z * s, c + y * y * C, y * z * C - x * s

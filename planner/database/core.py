@@ -77,6 +77,8 @@ class ConfigurationDatabase:
         self._fine = header.cell_m / header.subcells
         self._grid = -np.pi + np.arange(tables.n) * tables.step_rad  # as grid_angles()
         self._grid.setflags(write=False)
+        self._grid_cos_sin = np.ascontiguousarray(np.stack([np.cos(self._grid), np.sin(self._grid)]))
+        self._grid_cos_sin.setflags(write=False)
         self._margin = 2.0 * header.position_error_m + ROUNDING_SLACK_M
         h, t, zeta = header, tables, header.cell_m
         self._reach = (h.rho_max_m + zeta, h.z_min_m - zeta, h.z_max_m + zeta, zeta)  # stored extents + zeta
@@ -229,7 +231,7 @@ class ConfigurationDatabase:
             return _empty(self._empty_reason(x, y, z))
         err.setflags(write=False)
         idx.setflags(write=False)
-        joints = _Joints(self._words, self._psi, self._grid, math.atan2(y, x))
+        joints = _Joints(self._words, self._psi, self._grid, math.atan2(y, x), self._grid_cos_sin)
         return Candidates(index=idx, error=err, reason=None, joints=joints)
 
     def warm_up(self) -> float:

@@ -52,6 +52,7 @@ class _Joints(NamedTuple):
     psi: np.ndarray  # (N,) [rad]
     grid: np.ndarray  # (n,) [rad]
     phi: float  # [rad] atan2(y, x) of the target
+    grid_cos_sin: np.ndarray  # (2, n): cos and sin of ``grid``
 
 
 @dataclass(frozen=True, eq=False)
