@@ -84,10 +84,10 @@ class AdaptiveOptions:
         return_step_rad: on the way back to the nominal solution, each waypoint's target
             moves at most this much [rad] (largest joint) further towards it than the eq. 5
             step would: the return rides along the path instead of stopping the arm.
-        ahead_fractions: a reconfiguration also asks OMRM for the waypoints the tool could
-            reach, at these fractions of its full speed, in the time the joint motion of the
-            reconfiguration at the current waypoint takes (:mod:`planner.ahead`), and takes
-            the one expected to reach the goal first; () reconfigures at the current waypoint.
+        ahead_queries: a reconfiguration also asks OMRM, at most this many times, for the
+            waypoint the tool could reach at full speed while the previous pick's joint
+            motion lasts (:mod:`planner.ahead`), and takes the pick expected to reach the
+            goal first; 0 reconfigures at the current waypoint only.
         params: the ISO/TS 15066 constants; None takes the robot's ``safety:`` settings.
     """
 
@@ -97,7 +97,7 @@ class AdaptiveOptions:
     creep_speed_mps: float = 0.05
     hold_s: float = 0.2
     return_step_rad: float = 0.05
-    ahead_fractions: tuple[float, ...] = (1.0, 0.5)
+    ahead_queries: int = 4
     params: SeparationParams | None = None
 
     def __post_init__(self) -> None:
@@ -108,6 +108,8 @@ class AdaptiveOptions:
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 raise InvalidInput(f"{name} must be a finite number >= 0, got {v}")
+        if self.ahead_queries < 0:
+            raise InvalidInput(f"ahead_queries must be >= 0, got {self.ahead_queries}")
         if self.min_speed_scale > 1:
             raise InvalidInput(f"min_speed_scale must be <= 1, got {self.min_speed_scale}")
 

@@ -12,11 +12,14 @@ the executor's per-tick checks and speed limit).
 A motion to a waypoint ahead is accepted only when its tool point stays inside the A*
 corridor (within ``ee_clearance`` of the path it replaces: the grid was inflated by
 ``ee_clearance + d_s``, so the tool keeps clear of what A* kept it clear of) and when it is
-expected to reach the goal sooner than the reconfiguration at the current waypoint followed
-by the path at full tool speed (:func:`motion_time`, :func:`path_length`).
+expected to reach the goal sooner than the reconfiguration at the current waypoint
+(:func:`choose`).
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from itertools import pairwise
 
 import numpy as np
 
@@ -80,3 +83,81 @@ def corridor_deviation(
     u = np.clip(np.einsum("sij,ij->si", p[:, None, :] - a[None], ab) / L2, 0.0, 1.0)  # (S, P - 1)
     nearest = a[None] + u[..., None] * ab[None]
     return float(np.max(np.min(np.linalg.norm(p[:, None, :] - nearest, axis=2), axis=1)))
+
+
+def choose(
+    robot: RobotModel,
+    q: np.ndarray,
+    tool: np.ndarray,
+    waypoints: np.ndarray,
+    k: int,
+    path_k: np.ndarray,
+    *,
+    pick: Callable[[int], np.ndarray | None],
+    free_run: Callable[[np.ndarray, int, int], int],
+    max_joint_speed: float,
+    max_tool_speed: float,
+    corridor_m: float,
+    queries: int,
+    horizon: int,
+) -> int:
+    """The waypoint index j >= k to reconfigure at, from ``q`` (6,) [rad] with the tool at
+    ``tool`` (3,) [m], given OMRM's transition ``path_k`` (L, 6) [rad] (its answer last, a via
+    configuration before it) for waypoint k of ``waypoints`` (W, 3) [m].
+
+    Each pick's score is its expected time to the goal less the part all choices share: the
+    joint motion's time (:func:`motion_time`), minus the path from the tool to x_j at full tool
+    speed, plus one more reconfiguration (costed as the one at k) when the eq. 5 chain from
+    the pick does not stay free for the next ``horizon`` waypoints (to the end of the path when
+    that is nearer). Without that last term the cheapest first motion led into a family that
+    needed two more large reconfigurations on hover-near-path (4.1 s to the goal instead of
+    3.36 s, with 1-3 queries).
+
+    Args:
+        pick: OMRM's transition (L, 6) [rad] for waypoint j (straight joint motions through
+            each row in turn from ``q``), or None when it finds none.
+        free_run: ``free_run(q_j, j, limit)``: how many of the next ``limit`` waypoints the
+            eq. 5 chain from ``q_j`` (at waypoint j) tracks with free steps and motions.
+        max_joint_speed: [rad/s]; max_tool_speed: [m/s] (the executor's bounds).
+        corridor_m: the tool may stray at most this far [m] from the path it skips.
+        queries: at most this many picks ahead; each asks for the waypoint the tool reaches at
+            full speed while the previous pick's joint motion lasts (so they converge on a
+            motion whose joint and tool times balance).
+        horizon: waypoints the chain from a pick must stay free for (A*'s re-plan period).
+    """
+    w, v = max_joint_speed, max_tool_speed
+
+    def legs(path: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        stops = [np.asarray(q, dtype=float), *np.asarray(path, dtype=float)]
+        return list(pairwise(stops))
+
+    def duration(path: np.ndarray) -> float:
+        return sum(motion_time(robot, a, b, w, v) for a, b in legs(path))
+
+    t_k = duration(path_k)
+
+    def score(q_j: np.ndarray, j: int, t_j: float, beat: float = np.inf) -> float:
+        c = t_j - path_length(tool, waypoints[k : j + 1]) / v
+        if c >= beat:
+            return c  # cannot win: skip the chain (about 0.4 ms per waypoint)
+        n = min(len(waypoints) - 1 - j, horizon)
+        return c if free_run(q_j, j, n) >= n else c + t_k
+
+    best_j, best = k, score(path_k[-1], k, t_k)
+    tried, t_j = {k}, t_k
+    for _ in range(queries):
+        j = index_within(tool, waypoints, k, v * t_j)
+        if j in tried:
+            break
+        tried.add(j)
+        path = pick(j)
+        if path is None:
+            break
+        t_j = duration(path)
+        corridor = np.vstack([np.asarray(tool, dtype=float)[None, :], waypoints[k : j + 1]])
+        if max(corridor_deviation(robot, a, b, corridor) for a, b in legs(path)) > corridor_m:
+            continue
+        c = score(path[-1], j, t_j, best)
+        if c < best:
+            best_j, best = j, c
+    return best_j

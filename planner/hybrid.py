@@ -493,8 +493,8 @@ class Session:
                 return True
         t0 = time.perf_counter()
         res = self._omrm_pick(x, obstacles)
-        k0 = self.k
-        if self.adaptive and res.ok and res.q is not None:
+        k0, tool0 = self.k, self.tool()
+        if self.adaptive and self.o.adaptive.ahead_queries and res.ok and res.q is not None:
             res = self._reach_ahead(res, obstacles)
         ms = (time.perf_counter() - t0) * 1e3
         self.omrm_ms.append(ms)
@@ -508,11 +508,15 @@ class Session:
             self._emit(
                 "reconfigure",
                 t,
-                f"body would collide at waypoint {self.k}; OMRM picked candidate {res.checked} of {res.candidates}",
+                f"body would collide at waypoint {k0}; OMRM picked candidate {res.checked} of {res.candidates}"
+                + (f" for waypoint {self.k}, {self.k - k0} ahead" if self.k > k0 else ""),
                 ms,
                 q_old=self.q.tolist(),
                 q_new=res.q.tolist(),
                 joint_change=res.joint_change_mean_abs,
+                via=None if res.via is None else np.asarray(res.via).tolist(),
+                waypoints_ahead=self.k - k0,
+                corridor=np.vstack([tool0[None, :], self.waypoints[k0 : self.k + 1]]).tolist(),
             )
             return True
         t0 = time.perf_counter()
@@ -553,34 +557,46 @@ class Session:
 
     def _reach_ahead(self, res: omrm.OMRMResult, obstacles: collision.ObstacleSet) -> omrm.OMRMResult:
         """The reconfiguration to use instead of ``res`` (the one for waypoint k): OMRM's pick
-        for a waypoint ahead, reached while the tool advances along the path
-        (:mod:`planner.ahead`), when it keeps the tool in the A* corridor and is expected to
-        reach the goal sooner. Sets ``self.k`` to the waypoint the returned one reaches."""
+        for a waypoint ahead, reached while the tool advances along the path, when it keeps
+        the tool in the A* corridor and is expected to reach the goal sooner
+        (:func:`planner.ahead.choose`). Sets ``self.k`` to the waypoint the answer reaches."""
         assert self.waypoints is not None and res.q is not None
-        wp, k, tool = self.waypoints, self.k, self.tool()
-        w, v = self.o.max_joint_speed, self.o.max_tool_speed
-        t_k = ahead.motion_time(self.robot, self.q, res.q, w, v)
-        best, best_j = res, k
-        best_cost = t_k - ahead.path_length(tool, wp[k : k + 1]) / v
-        tried = {k}
-        for frac in self.o.adaptive.ahead_fractions:
-            j = ahead.index_within(tool, wp, k, frac * v * t_k)
-            if j in tried:
-                continue
-            tried.add(j)
-            r = self._omrm_pick(wp[j], obstacles)
+        wp, picks = self.waypoints, {self.k: res}
+
+        def transition(r: omrm.OMRMResult) -> np.ndarray | None:
             if not r.ok or r.q is None:
-                continue
-            corridor = np.vstack([tool[None, :], wp[k : j + 1]])
-            if ahead.corridor_deviation(self.robot, self.q, r.q, corridor) > self.o.ee_clearance:
-                continue
-            cost = (
-                ahead.motion_time(self.robot, self.q, r.q, w, v) - ahead.path_length(tool, wp[k : j + 1]) / v
-            )
-            if cost < best_cost:
-                best, best_j, best_cost = r, j, cost
-        self.k = best_j
-        return best
+                return None
+            return np.array([r.q] if r.via is None else [r.via, r.q], dtype=float)
+
+        def pick(j: int) -> np.ndarray | None:
+            picks[j] = self._omrm_pick(wp[j], obstacles)
+            return transition(picks[j])
+
+        first = transition(res)
+        assert first is not None
+        self.k = ahead.choose(
+            self.robot, self.q, self.tool(), wp, self.k, first,
+            pick=pick,
+            free_run=lambda q, j, limit: self._free_run(q, j, obstacles, limit),
+            max_joint_speed=self.o.max_joint_speed,
+            max_tool_speed=self.o.max_tool_speed,
+            corridor_m=self.o.ee_clearance,
+            queries=self.o.adaptive.ahead_queries,
+            horizon=self.o.replan_every,
+        )  # fmt: skip
+        return picks[self.k]
+
+    def _free_run(self, q: np.ndarray, j: int, obstacles: collision.ObstacleSet, limit: int) -> int:
+        """How many of the (at most ``limit``) waypoints after ``j`` the eq. 5 chain from ``q``
+        (6,) [rad] (at waypoint ``j``) tracks before a step or its motion would not be free."""
+        assert self.waypoints is not None
+        n = 0
+        for i in range(j + 1, min(j + 1 + limit, len(self.waypoints))):
+            q1 = self._ik_step(self.waypoints[i], q)
+            if not (self._free(q1, obstacles) and self._motion_free(q, q1, obstacles)):
+                break
+            q, n = q1, n + 1
+        return n
 
     def _hold(self, t: float, reason: str) -> None:
         """Hold still. One ``hold`` event per protective stop (and per change of its cause:

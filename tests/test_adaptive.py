@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from planner import collision
+from planner.adaptive import AdaptiveOptions
 from planner.hybrid import HybridOptions, HybridPlanner, Session
 from planner.obstacles import make_obstacle
 from planner.scenarios import load_scenario
@@ -81,6 +82,15 @@ def test_a_person_walking_away_triggers_no_reconfiguration(runs):
     assert result.count("reconfigure") == 0, [e.detail for e in result.events if e.kind == "reconfigure"]
     assert adaptive["collisions"] == 0 and adaptive["separation_violations"] == 0
     assert adaptive["reached_goal"]
+
+
+@pytest.mark.parametrize("name", ["hover-near-path", "walk-past"])
+def test_adaptive_mode_is_at_most_20_percent_slower_than_paper_mode(runs, name):
+    """Issue 8's time target: adaptive time to goal <= 1.2 x paper mode's (hover-near-path
+    took 3.72 s against 2.70 s before reconfigurations could reach a waypoint ahead)."""
+    paper, adaptive = (runs[name][m][0] for m in ("paper", "adaptive"))
+    assert paper["reached_goal"] and adaptive["reached_goal"]
+    assert adaptive["time_to_goal_s"] <= 1.2 * paper["time_to_goal_s"], (paper, adaptive)
 
 
 @pytest.mark.parametrize("name", ["hover-near-path", "walk-past"])
@@ -220,3 +230,86 @@ def test_jitter_is_seeded_bounded_and_its_velocity_is_the_slope():
     assert np.array_equal(j.offset(0.3)[0], Jitter(amplitude_m=0.002, period_s=0.05, seed=3).offset(0.3)[0])
     j.offset(500.0)
     assert np.array_equal(j.offset(0.3)[0], offsets[30])
+
+
+def test_a_reconfiguration_ahead_keeps_the_tool_in_the_corridor_and_saves_time(runs, default_db):
+    """hover-near-path: a reconfiguration reaches a waypoint ahead while the tool advances; the
+    executed tool point (every tick, not the planner's samples) stays within ee_clearance of
+    the path it skipped, and the run is faster than reconfiguring at the current waypoint."""
+    summary, result = runs["hover-near-path"]["adaptive"]
+    ahead_events = [e for e in result.events if e.kind == "reconfigure" and e.data["waypoints_ahead"] > 0]
+    assert ahead_events, [e.detail for e in result.events if e.kind == "reconfigure"]
+    tol = HybridOptions().ee_clearance
+    for e in ahead_events:
+        corridor = np.array(e.data["corridor"])
+        i = int(np.searchsorted(result.times, e.t - 1e-9))
+        q_new = np.array(e.data["q_new"])
+        ticks = 0
+        while not np.allclose(result.q[i], q_new, atol=1e-9):
+            i += 1
+            ticks += 1
+            assert _distance_to_polyline(result.tool[i], corridor) <= tol + 1e-3, (e.t, i)
+        assert ticks > 1
+    at_waypoint = replace(HybridOptions(), adaptive=AdaptiveOptions(ahead_queries=0))
+    slow, slow_result = run_scenario(
+        load_scenario("hover-near-path"), default_db, at_waypoint, mode="adaptive"
+    )
+    assert all(e.data["waypoints_ahead"] == 0 for e in slow_result.events if e.kind == "reconfigure")
+    assert summary["time_to_goal_s"] < slow["time_to_goal_s"], (summary, slow)
+    assert slow["separation_violations"] == 0
+
+
+def _distance_to_polyline(p: np.ndarray, polyline: np.ndarray) -> float:
+    a, b = polyline[:-1], polyline[1:]
+    ab = b - a
+    u = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18), 0, 1)
+    return float(np.min(np.linalg.norm(p - (a + u[:, None] * ab), axis=1)))
+
+
+def test_motion_time_is_the_executors_time(default_db):
+    """planner.ahead.motion_time against the executor itself: a session stepping a straight
+    joint motion at the same bounds takes the same time (to a tick); a wrist-3 turn, which does
+    not move the tool point, takes exactly its joint time."""
+    from planner import ahead
+
+    robot = default_db.robot
+    turn = START_Q + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.7])
+    assert ahead.motion_time(robot, START_Q, turn, 1.0, 0.25) == pytest.approx(0.7)
+    rng = np.random.default_rng(3)
+    planner = HybridPlanner(robot, default_db)
+    for _ in range(4):
+        q1 = START_Q + rng.uniform(-0.4, 0.4, 6)
+        session = planner.session(START_Q, GOAL)
+        session.waypoints, session.k, session.targets = np.zeros((1, 3)), 0, [q1]
+        session.occupied = np.zeros(planner.grid.shape, dtype=bool)
+        ticks = 0
+        while session.targets:
+            session.q = session._advance(DT)
+            ticks += 1
+            if np.allclose(session.q, q1, atol=1e-12):
+                break
+        predicted = ahead.motion_time(robot, START_Q, q1, 1.0, 0.25, samples=64)
+        assert abs(ticks * DT - predicted) <= 2 * DT, (ticks * DT, predicted)
+
+
+def test_index_within_and_corridor_deviation(default_db):
+    from planner import ahead
+
+    wp = np.array([[0.0, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.2, 0.0], [0.0, 0.3, 0.0]])
+    start = np.array([0.0, -0.05, 0.0])
+    assert ahead.index_within(start, wp, 0, 0.0) == 0  # k itself at least
+    assert ahead.index_within(start, wp, 0, 0.16) == 1
+    assert ahead.index_within(start, wp, 1, 0.25) == 2
+    assert ahead.index_within(start, wp, 0, 10.0) == 3
+    assert ahead.path_length(start, wp) == pytest.approx(0.35)
+    # The tool of a straight joint motion, sampled densely, against its own end points' segment.
+    robot = default_db.robot
+    q1 = START_Q + np.array([0.3, -0.2, 0.25, 0.1, 0.4, 0.0])
+    from planner import kinematics as K
+
+    ends = K.tool_position(robot, np.vstack([START_Q, q1]))
+    dense = K.tool_position(robot, START_Q + np.linspace(0, 1, 401)[:, None] * (q1 - START_Q))
+    exact = max(_distance_to_polyline(p, ends) for p in dense)
+    got = ahead.corridor_deviation(robot, START_Q, q1, ends)
+    assert 0.0 < got <= exact + 1e-12 and got >= 0.9 * exact
+    assert ahead.corridor_deviation(robot, START_Q, START_Q, ends[:1]) == pytest.approx(0.0, abs=1e-12)

@@ -143,3 +143,52 @@ def test_an_online_session_keeps_no_history_but_hands_out_every_event_and_timing
             assert len(session.astar_ms) == len(astar_ms) > 0
     assert runs[True] == runs[False]  # the same run either way
     assert any(kind == "hold" for kind, _ in runs[False][0])
+
+
+def test_a_reconfiguration_follows_omrms_transition_through_via(default_db, monkeypatch):
+    """When OMRM answers with a ``via`` (its straight motion to the answer collides, the one
+    through via does not), the executor passes through via instead of cutting the corner.
+    Here every answer gets a via off the straight line: a wrist-3 turn, which moves no
+    capsule and not the tool point, so the run stays as safe as OMRM's own answers."""
+    from dataclasses import replace
+
+    import planner.hybrid as hybrid
+    from planner.scenarios import load_scenario
+    from planner.scenarios.runner import run_scenario
+
+    real = hybrid.omrm.reconfigure
+    vias: list[np.ndarray] = []
+
+    def with_via(db, q, target, obstacles, options, checker=None):
+        res = real(db, q, target, obstacles, options, checker=checker)
+        if not res.ok or res.via is not None:
+            return res
+        via = q + 0.5 * (res.q - q) + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.3])
+        vias.append(via)
+        return replace(res, via=via)
+
+    monkeypatch.setattr(hybrid.omrm, "reconfigure", with_via)
+    summary, result = run_scenario(load_scenario("hover-near-path"), default_db, mode="paper")
+    assert summary["reached_goal"] and summary["collisions"] == 0
+    used = [e for e in result.events if e.kind == "reconfigure"]
+    assert used and len(vias) >= len(used)
+    decisions = sorted(
+        {e.t for e in result.events if e.kind in ("reconfigure", "replan", "fallback", "hold")}
+    )
+    reached = 0
+    for e in used:
+        assert e.data["via"] is not None
+        q0, via = np.array(e.data["q_old"]), np.array(e.data["via"])
+        i = int(np.argmin(np.abs(result.times - e.t)))
+        end = next((t for t in decisions if t > e.t + 1e-9), np.inf)
+        # Until the arm is at via (or a later decision replaces the motion), every executed
+        # configuration lies on the straight leg q_old -> via, not on q_old -> q_new.
+        while i < len(result.times) and result.times[i] < end - 1e-9:
+            q, d = result.q[i], via - q0
+            s = float(np.clip(np.dot(q - q0, d) / np.dot(d, d), 0.0, 1.0))
+            assert np.max(np.abs(q - (q0 + s * d))) < 1e-9, (e.t, result.times[i])
+            if np.max(np.abs(q - via)) < 1e-9:
+                reached += 1
+                break
+            i += 1
+    assert reached >= len(used) // 2, (reached, len(used))
