@@ -154,6 +154,24 @@ def test_constraint_values_match_the_conservative_layer(db, q_start, rng):
         expected = S[:, :, 2].min(axis=1) - ra.radius - robot.mounting_plane_z
         np.testing.assert_allclose(heights[ra.plane_checked], expected[ra.plane_checked], atol=1e-12)
         assert np.all(np.isinf(heights[~ra.plane_checked]))
+        # All at once (what each refinement step evaluates): the same numbers, bit for bit, and
+        # with a finite cutoff every value is exact below it and a lower bound above it.
+        for cutoff in (np.inf, 0.02):
+            every = np.empty_like(values)
+            args = (
+                S,
+                ra.radius,
+                ra.plane_checked,
+                robot.mounting_plane_z,
+                ra.self_pairs,
+                obs.packed,
+                D_S,
+                cutoff,
+            )
+            RF._constraints_all(*args, every)
+            one = np.array([RF._constraint(c, *args) for c in range(len(values))])
+            assert every.tobytes() == one.tobytes()
+            assert np.all((every == values) | ((every >= cutoff) & (every <= values + 1e-12)))
 
 
 @pytest.mark.parametrize("kind", ["box", "capsule", "sphere"])

@@ -64,6 +64,7 @@ from .clear import (
     refine_clear,
 )
 from .clear import _constraint as _constraint
+from .clear import _constraints_all as _constraints_all
 from .dls import refine_configuration
 
 __all__ = [

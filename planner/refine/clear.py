@@ -37,47 +37,99 @@ def _segments_from_frames(F, cap_frame, cap_a, cap_b, segs):  # type: ignore[no-
 
 
 @njit(cache=True, inline="always")
+def _obstacle_value(
+    segs, k, m, cap_radius, kind, center, rot, half, radius, bound, seg_a, seg_b, safety, cutoff
+):  # type: ignore[no-untyped-def]
+    """Layer (a)'s lower bound for capsule k and obstacle m, minus r_k and d_s [m]."""
+    rk = cap_radius[k]
+    a, b = segs[k, 0], segs[k, 1]
+    lb, _ = _pair_bounds(
+        a[0], a[1], a[2], b[0], b[1], b[2], m, kind, center, rot, half, radius, bound, seg_a, seg_b,
+        cutoff + rk + safety, -math.inf,
+    )  # fmt: skip
+    return lb - rk - safety
+
+
+@njit(cache=True, inline="always")
+def _self_value(segs, u, v, cap_radius, cutoff):  # type: ignore[no-untyped-def]
+    """Distance [m] between capsules u and v, or a lower bound of it when that is >= cutoff."""
+    a0, a1, a2 = segs[u, 0, 0], segs[u, 0, 1], segs[u, 0, 2]
+    b0, b1, b2 = segs[u, 1, 0], segs[u, 1, 1], segs[u, 1, 2]
+    e0, e1, e2 = segs[v, 0, 0], segs[v, 0, 1], segs[v, 0, 2]
+    f0, f1, f2 = segs[v, 1, 0], segs[v, 1, 1], segs[v, 1, 2]
+    # Far apart (most pairs): |midpoints| - half lengths bounds the distance from below.
+    mx, my, mz = 0.5 * (a0 + b0 - e0 - f0), 0.5 * (a1 + b1 - e1 - f1), 0.5 * (a2 + b2 - e2 - f2)
+    hu = 0.5 * math.sqrt((b0 - a0) ** 2 + (b1 - a1) ** 2 + (b2 - a2) ** 2)
+    hv = 0.5 * math.sqrt((f0 - e0) ** 2 + (f1 - e1) ** 2 + (f2 - e2) ** 2)
+    lb = math.sqrt(mx * mx + my * my + mz * mz) - hu - hv - cap_radius[u] - cap_radius[v]
+    if lb >= cutoff:
+        return lb
+    return segment_segment(a0, a1, a2, b0, b1, b2, e0, e1, e2, f0, f1, f2) - cap_radius[u] - cap_radius[v]
+
+
+@njit(cache=True, inline="always")
+def _plane_value(segs, k, cap_radius, plane_checked, plane_z):  # type: ignore[no-untyped-def]
+    if not plane_checked[k]:
+        return math.inf
+    return min(segs[k, 0, 2], segs[k, 1, 2]) - cap_radius[k] - plane_z
+
+
+@njit(cache=True, inline="always")
 def _constraint(c, segs, cap_radius, plane_checked, plane_z, self_pairs, ob, safety, cutoff):  # type: ignore[no-untyped-def]
     """Value [m] of constraint c above its floor (>= cutoff when it is farther than that).
 
     c < K M: capsule k = c // M and obstacle m = c % M, layer (a)'s lower bound - r_k - d_s;
-    then the P self pairs (capsule distance, or a lower bound of it when that is >= cutoff); then the K capsules' height above the plane
-    (+inf for capsules that are not plane-checked).
+    then the P self pairs (capsule distance, or a lower bound of it when that is >= cutoff); then
+    the K capsules' height above the plane (+inf for capsules that are not plane-checked).
+    One constraint (the gradients of the few near ones); :func:`_constraints_all` for all.
     """
     kind, center, rot, half, radius, bound, seg_a, seg_b = ob
     K = segs.shape[0]
     M = kind.shape[0]
     P = self_pairs.shape[0]
     if c < K * M:
-        k, m = c // M, c % M
-        rk = cap_radius[k]
-        a, b = segs[k, 0], segs[k, 1]
-        lb, _ = _pair_bounds(
-            a[0], a[1], a[2], b[0], b[1], b[2], m, kind, center, rot, half, radius, bound, seg_a, seg_b,
-            cutoff + rk + safety, -math.inf,
-        )  # fmt: skip
-        return lb - rk - safety
+        return _obstacle_value(
+            segs,
+            c // M,
+            c % M,
+            cap_radius,
+            kind,
+            center,
+            rot,
+            half,
+            radius,
+            bound,
+            seg_a,
+            seg_b,
+            safety,
+            cutoff,
+        )
     c -= K * M
     if c < P:
-        u, v = self_pairs[c, 0], self_pairs[c, 1]
-        a, b, e, f = segs[u, 0], segs[u, 1], segs[v, 0], segs[v, 1]
-        # Far apart (most pairs): |midpoints| - half lengths bounds the distance from below.
-        mx, my, mz = (
-            0.5 * (a[0] + b[0] - e[0] - f[0]),
-            0.5 * (a[1] + b[1] - e[1] - f[1]),
-            0.5 * (a[2] + b[2] - e[2] - f[2]),
-        )
-        hu = 0.5 * math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (b[2] - a[2]) ** 2)
-        hv = 0.5 * math.sqrt((f[0] - e[0]) ** 2 + (f[1] - e[1]) ** 2 + (f[2] - e[2]) ** 2)
-        lb = math.sqrt(mx * mx + my * my + mz * mz) - hu - hv - cap_radius[u] - cap_radius[v]
-        if lb >= cutoff:
-            return lb
-        d = segment_segment(a[0], a[1], a[2], b[0], b[1], b[2], e[0], e[1], e[2], f[0], f[1], f[2])
-        return d - cap_radius[u] - cap_radius[v]
-    k = c - P
-    if not plane_checked[k]:
-        return math.inf
-    return min(segs[k, 0, 2], segs[k, 1, 2]) - cap_radius[k] - plane_z
+        return _self_value(segs, self_pairs[c, 0], self_pairs[c, 1], cap_radius, cutoff)
+    return _plane_value(segs, c - P, cap_radius, plane_checked, plane_z)
+
+
+@njit(cache=True, inline="always")
+def _constraints_all(segs, cap_radius, plane_checked, plane_z, self_pairs, ob, safety, cutoff, value):  # type: ignore[no-untyped-def]
+    """value[c] = :func:`_constraint` (c, ...) for every c, in one loop per kind of constraint.
+
+    The same numbers; one call per constraint unpacked the obstacle arrays every time, which
+    made a full evaluation ~8 us instead of ~1 us.
+    """
+    kind, center, rot, half, radius, bound, seg_a, seg_b = ob
+    K = segs.shape[0]
+    M = kind.shape[0]
+    P = self_pairs.shape[0]
+    for k in range(K):
+        for m in range(M):
+            value[k * M + m] = _obstacle_value(
+                segs, k, m, cap_radius, kind, center, rot, half, radius, bound, seg_a, seg_b, safety, cutoff
+            )
+    for c in range(P):
+        value[K * M + c] = _self_value(segs, self_pairs[c, 0], self_pairs[c, 1], cap_radius, cutoff)
+    for k in range(K):
+        value[K * M + P + k] = _plane_value(segs, k, cap_radius, plane_checked, plane_z)
 
 
 @njit(cache=True)
@@ -122,10 +174,9 @@ def _evaluate(q, x, rb, ob, safety, cutoff, goals, F, p, J, segs, value):  # typ
     ex, ey, ez = x[0] - p[0], x[1] - p[1], x[2] - p[2]
     err2 = ex * ex + ey * ey + ez * ez
     merit = err2
+    _constraints_all(segs, cap_radius, plane_checked, plane_z, self_pairs, ob, safety, cutoff, value)
     for c in range(value.shape[0]):
-        v = _constraint(c, segs, cap_radius, plane_checked, plane_z, self_pairs, ob, safety, cutoff)
-        value[c] = v
-        short = goals[0 if c < KM else 1] - v
+        short = goals[0 if c < KM else 1] - value[c]
         if short > 0.0:
             merit += short * short
     return math.sqrt(err2), merit
