@@ -7,9 +7,9 @@ walk decides OMRM's tail latency. :class:`Screener` does it in one compiled loop
 returned candidate: the next index of the ranking (the fused RMSE/top-k pass first, then a
 :class:`planner.ranking.LazyRanking` sorted a bucket at a time), the joint angles moved
 near the current configuration, the capsule segments, layer (a) of
-:mod:`planner.collision` with the last colliding capsule-obstacle pair tried first
-(``_classify_hinted``: same verdicts, usually one pair per colliding candidate instead of
-all of them plus the self pairs), and the orientation cone. It stops at the first candidate
+:mod:`planner.collision` with the ``HINTS`` last distinct colliding capsule-obstacle pairs
+tried first, the most recent first (then ``_classify_hinted``: same verdicts, usually one
+pair per colliding candidate instead of all of them plus the self pairs), and the orientation cone. It stops at the first candidate
 layer (a) does not prove colliding and hands it out with its verdict and the pairs left
 open for FCL; the caller decides it (FCL when AMBIGUOUS) and asks for the next one.
 
@@ -53,7 +53,9 @@ def _screen_kernel(  # type: ignore[no-untyped-def]
 
     Returns (candidate index or -1 when perm[:limit] is used up, layer (a) verdict). The
     candidate's configuration is written to ``q_out`` (n,), its open pairs to
-    ``undecided[0]`` (K, M). ``cos_sin`` (2, len(grid)): the grid angles' cosines and sines
+    ``undecided[0]`` (K, M). ``hint`` (2 H,): the last H distinct colliding (capsule, obstacle)
+    pairs, most recent first (-1: none), tried before anything else and kept up to date.
+    ``cos_sin`` (2, len(grid)): the grid angles' cosines and sines
     (joints 2..5 take grid values, moved by multiples of 2 pi, which leave both unchanged),
     so the FK computes only theta1's and the kept joints' own.
     """
@@ -69,6 +71,8 @@ def _screen_kernel(  # type: ignore[no-untyped-def]
     for j in range(m, n):  # the kept joints: the same for every candidate
         cs[0, j], cs[1, j] = math.cos(q_cur[j]), math.sin(q_cur[j])
     gcos, gsin = cos_sin[0], cos_sin[1]
+    H = hint.shape[0] // 2
+    found = np.empty(2, dtype=np.int64)
     pos, sorted_buckets = state[0], state[1]
     end = min(limit, perm.shape[0])
     while pos < end:
@@ -85,26 +89,41 @@ def _screen_kernel(  # type: ignore[no-untyped-def]
         for j in range(1, m):
             g = (w >> (8 * (j - 1))) & 255
             cs[0, j], cs[1, j] = gcos[g], gsin[g]
-        # Lazy FK: the frames up to the hinted capsule's, then that capsule-obstacle pair; the
-        # rest of the chain only when the pair does not prove a collision.
-        hk, hm = hint[0], hint[1]
+        # Lazy FK: the frames up to each hinted capsule's, then that capsule-obstacle pair,
+        # the most recently colliding pair first; the rest of the chain only when none of
+        # them proves a collision.
         done = 0
-        if hk >= 0:
-            done = cap_frame[hk]
-            for j in range(done):
-                _joint_step_cs(origins, axes, cs[0, j], cs[1, j], F, j)
+        hit = False
+        for h in range(H):
+            hk, hm = hint[2 * h], hint[2 * h + 1]
+            if hk < 0:
+                break
+            while done < cap_frame[hk]:
+                _joint_step_cs(origins, axes, cs[0, done], cs[1, done], F, done)
+                done += 1
             _capsule_segment(F, cap_frame, cap_a, cap_b, hk, segs)
             if _pair_collides(segs, 0, hk, hm, cap_radius, ob, safety, tol, hit_margin):
-                continue
+                for g in range(h, 0, -1):  # to the front
+                    hint[2 * g], hint[2 * g + 1] = hint[2 * g - 2], hint[2 * g - 1]
+                hint[0], hint[1] = hk, hm
+                hit = True
+                break
+        if hit:
+            continue
         for j in range(done, n):
             _joint_step_cs(origins, axes, cs[0, j], cs[1, j], F, j)
         for k in range(K):
             _capsule_segment(F, cap_frame, cap_a, cap_b, k, segs)
+        found[0] = found[1] = -1
         status = _classify_hinted(
-            segs, 0, cap_radius, plane_checked, plane_z, self_pairs, ob, safety, tol, hit_margin, undecided, hint,
-            hk < 0,
+            segs, 0, cap_radius, plane_checked, plane_z, self_pairs, ob, safety, tol, hit_margin, undecided, found,
+            False,
         )  # fmt: skip
         if status == COLLIDING:
+            if found[0] >= 0:  # a new colliding pair (the hinted ones did not collide): in front
+                for g in range(H - 1, 0, -1):
+                    hint[2 * g], hint[2 * g + 1] = hint[2 * g - 2], hint[2 * g - 1]
+                hint[0], hint[1] = found[0], found[1]
             continue
         if use_cone:
             zz = 0.0
@@ -122,6 +141,7 @@ def _screen_kernel(  # type: ignore[no-untyped-def]
 
 
 _NO_AXIS = np.zeros(3)
+HINTS = 3  # colliding pairs remembered: a person's arm across the upper arm and the forearm hits 3 capsules
 
 
 class Screener:
@@ -164,10 +184,11 @@ class Screener:
         self.key, top = _rmse_compact_top(*self._src, q_cur, robot.lower, robot.upper, int(first))
         self._first = top
         self._perm = top
-        ints = np.array([0, top.shape[0], 0, 1, -1, -1], dtype=np.int64)
+        ints = np.full(4 + 2 * HINTS, -1, dtype=np.int64)
+        ints[:4] = (0, top.shape[0], 0, 1)
         self._bstart = ints[0:2]  # the top-k block is one sorted bucket
         self._state = ints[2:4]  # [position in perm, sorted buckets]
-        self._hint = ints[4:6]  # the last colliding (capsule, obstacle) pair
+        self._hint = ints[4:]  # the last HINTS distinct colliding (capsule, obstacle) pairs, newest first
         self._lazy = False
         self.rank_ms = 0.0  # time spent bucketing the rest of the ranking
         self._use_cone = cone is not None
