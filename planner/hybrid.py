@@ -28,6 +28,7 @@ from planner.astar import GridSpec, PathResult
 from planner.database import ConfigurationDatabase
 from planner.errors import InvalidInput, NoPath, OutsideGrid, PlannerError
 from planner.obstacles import Obstacle
+from planner.refine import pseudo_inverse_steps
 from planner.robot import RobotModel
 
 EVENT_KINDS = (
@@ -390,17 +391,15 @@ class Session:
     def _ik_step(self, x: np.ndarray, q_from: np.ndarray | None = None) -> np.ndarray:
         """Eq. 5: theta_k = theta_{k-1} + J^+(theta_{k-1}) (x_k - F(theta_{k-1})), iterated
         from ``q_from`` (default: the current configuration)."""
-        q = (self.q if q_from is None else q_from).copy()
-        for _ in range(self.o.ik_iterations):
-            err = x - K.tool_position(self.robot, q)[0]
-            if np.linalg.norm(err) < 1e-5:
-                break
-            q = q + np.linalg.pinv(K.jacobian(self.robot, q)[0]) @ err
+        q = pseudo_inverse_steps(
+            self.robot, self.q if q_from is None else q_from, x, self.o.ik_iterations, 1e-5
+        )
         return np.clip(q, self.robot.lower, self.robot.upper)
 
     def _free(self, q: np.ndarray, obstacles: collision.ObstacleSet, safety: float | None = None) -> bool:
+        """FCL's verdict (obstacles, self, plane), with layer (a) first: FCL only on the pairs it leaves open."""
         d = self.o.safety_distance if safety is None else safety
-        return bool(self.checker.is_free(q, obstacles, d))
+        return collision.free_config(self.robot, q, obstacles, d, self.checker)
 
     def _motion_free(
         self, q0: np.ndarray, q1: np.ndarray, obstacles: collision.ObstacleSet, safety: float | None = None

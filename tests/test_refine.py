@@ -201,3 +201,21 @@ def test_margin_never_exceeds_the_fcl_clearance(db, checker, q_start, kind):
             proved += 1
             assert checker.is_free(q, [ob], D_S)
     assert proved >= 3
+
+
+def test_pseudo_inverse_steps_are_numpys_eq5_iteration(db):
+    """The compiled eq. 5 steps equal numpy's pinv of kinematics.jacobian, step for step."""
+    robot = db.robot
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        q = rng.uniform(-3.0, 3.0, 6)
+        x = K.tool_position(robot, q)[0] + rng.uniform(-0.03, 0.03, 3)
+        iters = int(rng.integers(1, 5))
+        expected = q.copy()
+        for _ in range(iters):
+            err = x - K.tool_position(robot, expected)[0]
+            if np.linalg.norm(err) < 1e-5:
+                break
+            expected = expected + np.linalg.pinv(K.jacobian(robot, expected)[0]) @ err
+        got = RF.pseudo_inverse_steps(robot, q, x, iters, 1e-5)
+        np.testing.assert_allclose(got, expected, atol=1e-11)

@@ -65,7 +65,7 @@ from .clear import (
 )
 from .clear import _constraint as _constraint
 from .clear import _constraints_all as _constraints_all
-from .dls import refine_configuration
+from .dls import pseudo_inverse_steps, refine_configuration
 
 __all__ = [
     "ACTIVATION_M",
@@ -75,6 +75,7 @@ __all__ = [
     "MAX_POSITION_STEP_M",
     "SELF_PLANE_GOAL_M",
     "STALL_RATIO",
+    "pseudo_inverse_steps",
     "refine_clear",
     "refine_configuration",
 ]

@@ -136,3 +136,36 @@ def refine_configuration(
         float(damping),
     )
     return out, float(err)
+
+
+@njit(cache=True)
+def _pinv_kernel(origins, axes, tool_T, q0, x, iters, tol):  # type: ignore[no-untyped-def]
+    """Up to ``iters`` steps q += J^+(q) (x - F(q)), stopping once |x - F(q)| < tol [m]."""
+    n = origins.shape[0]
+    q = q0.copy()
+    F = np.empty((n + 1, 4, 4))
+    p = np.empty(3)
+    J = np.empty((3, n))
+    err = np.empty(3)
+    for _ in range(iters):
+        _tool_and_jacobian(origins, axes, tool_T, q, F, p, J)
+        for r in range(3):
+            err[r] = x[r] - p[r]
+        if math.sqrt(err[0] * err[0] + err[1] * err[1] + err[2] * err[2]) < tol:
+            break
+        q += np.linalg.pinv(J) @ err
+    return q
+
+
+def pseudo_inverse_steps(
+    robot: RobotModel, q: np.ndarray, target: np.ndarray, iters: int, tol_m: float = 1e-5
+) -> np.ndarray:
+    """The paper's eq. 5, iterated: q <- q + J^+(q) (target - F(q)) on all joints, at most
+    ``iters`` times, until the tool point of ``q`` (6,) [rad] is within ``tol_m`` of ``target``
+    (3,) [m]. Compiled; the same steps as numpy's ``pinv`` of :func:`planner.kinematics.jacobian`
+    (SVD pseudo-inverse). No joint limits (the caller clips)."""
+    ra = robot_arrays(robot)
+    return _pinv_kernel(
+        ra.origins, ra.axes, ra.last_T_tool, np.ascontiguousarray(q, dtype=np.float64),
+        np.ascontiguousarray(target, dtype=np.float64), int(iters), float(tol_m),
+    )  # fmt: skip
