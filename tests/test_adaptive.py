@@ -1,4 +1,4 @@
-"""The adaptive mode's hysteresis and speed scaling (planner/adaptive.py, planner/hybrid.py).
+"""The adaptive mode's hysteresis and speed scaling (planner/adaptive.py, planner/hybrid/session.py).
 
 Issue 8, items 3 and 4: once reconfigured the arm stays in its configuration family while that
 is safe, a person whose required separation flickers (a hovering hand's tremor) or who moves

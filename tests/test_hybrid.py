@@ -152,11 +152,11 @@ def test_a_reconfiguration_follows_omrms_transition_through_via(default_db, monk
     capsule and not the tool point, so the run stays as safe as OMRM's own answers."""
     from dataclasses import replace
 
-    import planner.hybrid as hybrid
+    from planner import omrm
     from planner.scenarios import load_scenario
     from planner.scenarios.runner import run_scenario
 
-    real = hybrid.omrm.reconfigure
+    real = omrm.reconfigure
     vias: list[np.ndarray] = []
 
     def with_via(db, q, target, obstacles, options, checker=None):
@@ -167,7 +167,7 @@ def test_a_reconfiguration_follows_omrms_transition_through_via(default_db, monk
         vias.append(via)
         return replace(res, via=via)
 
-    monkeypatch.setattr(hybrid.omrm, "reconfigure", with_via)
+    monkeypatch.setattr(omrm, "reconfigure", with_via)
     summary, result = run_scenario(load_scenario("hover-near-path"), default_db, mode="paper")
     assert summary["reached_goal"] and summary["collisions"] == 0
     used = [e for e in result.events if e.kind == "reconfigure"]

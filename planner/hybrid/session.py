@@ -1,150 +1,25 @@
-"""The step-by-step hybrid planner of the paper's section II (eq. 4a-4d).
-
-Per planning step k: obstacles O^T_k -> A* waypoint x_k -> theta_k by the Jacobian
-pseudo-inverse step of eq. 5 from theta_{k-1} -> whole-body check with the safety distance
--> OMRM if it collides -> the sampling-based fallback if OMRM fails -> hold still if
-everything fails.
-
-The planner runs at the control rate: :meth:`Session.step` is one control tick. It moves the
-arm towards the current joint target at bounded joint and tool speed, and checks every
-tick's motion against the newest obstacles before it is executed; a motion that is not free
-is never commanded (the arm holds and says why). The same loop serves the online service
-(one call per control tick with the newest world) and the batch :meth:`HybridPlanner.plan`
-over a scenario.
-"""
+"""One step-by-step run of the hybrid planner (:class:`Session`; see :mod:`planner.hybrid`)."""
 
 from __future__ import annotations
 
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from planner import adaptive, ahead, astar, collision, fallback, omrm
 from planner import kinematics as K
-from planner.astar import GridSpec, PathResult
-from planner.database import ConfigurationDatabase
-from planner.errors import InvalidInput, NoPath, OutsideGrid, PlannerError
+from planner.errors import InvalidInput, NoPath, OutsideGrid
 from planner.obstacles import Obstacle
 from planner.refine import pseudo_inverse_steps
-from planner.robot import RobotModel
 
-EVENT_KINDS = (
-    "replan", "reconfigure", "return", "fallback", "hold", "resume", "slow", "goal_reached", "failed",
-)  # fmt: skip
-MODES = ("paper", "adaptive")
+from .options import Event, HybridOptions, StepResult
 
-
-@dataclass(frozen=True)
-class HybridOptions:
-    """Settings of the hybrid planner. Defaults reproduce the paper's set-up where it has one.
-
-    Attributes:
-        safety_distance: a body-obstacle distance below this counts as a collision [m].
-        ee_clearance: extra inflation of the obstacles for A* beyond the safety distance [m]:
-            the tool point's path keeps this far from every obstacle (gripper radius + margin).
-        replan_every: gamma, A* re-plans the remaining path every this many planning steps
-            (and at once when a new obstacle state blocks the rest of the path).
-        shortcut: line-of-sight shortcutting of the grid path (off reproduces the paper).
-        max_joint_speed: per-joint speed bound [rad/s] of the commanded motion.
-        max_tool_speed: tool-point speed bound [m/s].
-        ik_iterations: eq. 5 pseudo-inverse steps per waypoint (the paper uses one).
-        goal_tolerance: the goal counts as reached within this distance [m].
-        fallback_time_s: time budget of the sampling-based fallback [s].
-        omrm: options of the reconfiguration step.
-        recheck_horizon_s: when the world changes under a committed motion, the part of it
-            the arm covers within this time [s] is re-checked before moving on.
-        mode: ``"paper"`` (a fixed safety distance, as in the paper) or ``"adaptive"``
-            (ISO/TS 15066 separation, predicted occupancy, speed limits and hysteresis:
-            :mod:`planner.adaptive`).
-        adaptive: settings of the adaptive mode.
-    """
-
-    safety_distance: float = 0.02
-    ee_clearance: float = 0.05
-    replan_every: int = 10
-    shortcut: bool = False
-    max_joint_speed: float = 1.0
-    max_tool_speed: float = 0.25
-    ik_iterations: int = 3
-    goal_tolerance: float = 0.002
-    fallback_time_s: float = 0.25
-    omrm: omrm.OMRMOptions = field(default_factory=omrm.OMRMOptions)
-    recheck_horizon_s: float = 0.2
-    mode: str = "paper"
-    adaptive: adaptive.AdaptiveOptions = field(default_factory=adaptive.AdaptiveOptions)
-
-    def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise InvalidInput(f"mode must be one of {', '.join(MODES)}; got {self.mode!r}")
-        for name in ("safety_distance", "ee_clearance", "goal_tolerance"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v < 0:
-                raise InvalidInput(f"{name} must be a finite number >= 0 [m], got {v}")
-        for name in ("max_joint_speed", "max_tool_speed", "fallback_time_s", "recheck_horizon_s"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v <= 0:
-                raise InvalidInput(f"{name} must be > 0, got {v}")
-        if self.replan_every < 1 or self.ik_iterations < 1:
-            raise InvalidInput("replan_every and ik_iterations must be >= 1")
-
-
-@dataclass(frozen=True)
-class Event:
-    """Something the planner decided, with when [s] and how long it took [ms]."""
-
-    kind: str
-    t: float
-    step: int
-    detail: str = ""
-    time_ms: float = 0.0
-    data: dict = field(default_factory=dict)
-
-    def to_dict(self) -> dict:
-        return {
-            "kind": self.kind,
-            "t": self.t,
-            "step": self.step,
-            "detail": self.detail,
-            "time_ms": self.time_ms,
-        }
-
-
-@dataclass(frozen=True)
-class StepResult:
-    """One control tick: the commanded configuration and what happened."""
-
-    q: np.ndarray  # (6,) [rad] commanded at the end of the tick
-    tool: np.ndarray  # (3,) [m]
-    state: str  # running | holding | goal_reached | failed
-    events: tuple[Event, ...]
-    waypoint: np.ndarray | None  # (3,) the current target waypoint x_k [m]
-    clearance: float  # conservative lower bound on the body-obstacle distance [m]
-    speed_scale: float = 1.0  # fraction of the nominal motion commanded this tick (adaptive mode)
-
-
-@dataclass(frozen=True)
-class PlanResult:
-    """A whole run: the executed joint trajectory and its events."""
-
-    times: np.ndarray  # (T,) [s]
-    q: np.ndarray  # (T, 6) [rad]
-    tool: np.ndarray  # (T, 3) [m]
-    events: tuple[Event, ...]
-    reached_goal: bool
-    final_state: str
-    astar_ms: np.ndarray  # (R,) A* times [ms]
-    omrm_ms: np.ndarray  # (O,) OMRM times [ms]
-    tracking_error: np.ndarray  # (S,) |F(theta_k) - x_k| at each reached waypoint [m]
-    waypoints: np.ndarray  # (W, 3) the last A* path [m]
-    slowed_ticks: int = 0  # ticks whose motion the adaptive mode's speed limit scaled down
-    reconfigurations_avoided: int = 0  # single-threshold triggers the adaptive mode's band absorbed
-    returns_deferred: int = 0  # waypoints where the nominal solution was free but inside the band
-
-    def count(self, kind: str) -> int:
-        return sum(1 for e in self.events if e.kind == kind)
+if TYPE_CHECKING:
+    from .planner import HybridPlanner
 
 
 def _world_key(obstacles: Sequence[Obstacle]) -> tuple:
@@ -153,133 +28,6 @@ def _world_key(obstacles: Sequence[Obstacle]) -> tuple:
         (o.id, o.kind, o.position.tobytes(), o.orientation.tobytes(), o.size.tobytes(), o.radius, o.length)
         for o in obstacles
     )
-
-
-class HybridPlanner:
-    """Robot, database, grid and options: everything a plan needs that does not change.
-
-    Args:
-        robot: the robot model.
-        database: the configuration database for ``robot``.
-        grid: placement and resolution of the A* grid in the base frame.
-        options: planner settings.
-    """
-
-    def __init__(
-        self,
-        robot: RobotModel,
-        database: ConfigurationDatabase,
-        grid: GridSpec | None = None,
-        options: HybridOptions | None = None,
-    ) -> None:
-        if database.robot.kinematics_hash != robot.kinematics_hash:
-            raise InvalidInput(f"database was built for robot {database.robot.name!r}, not {robot.name!r}")
-        self.robot = robot
-        self.database = database
-        self.grid = grid or GridSpec()
-        self.options = options or HybridOptions()
-
-    # --- single queries (the service's /path and /reconfigure) -----------------------------
-    def inflation(self, options: HybridOptions | None = None) -> float:
-        o = options or self.options
-        return o.ee_clearance + o.safety_distance
-
-    def path(
-        self,
-        start: np.ndarray,
-        goal: np.ndarray,
-        obstacles: Sequence[Obstacle],
-        options: HybridOptions | None = None,
-    ) -> PathResult:
-        """A* tool path from ``start`` (3,) to ``goal`` (3,) [m] around ``obstacles``."""
-        o = options or self.options
-        occ = astar.occupancy(self.grid, obstacles, self.inflation(o))
-        return astar.plan_path(self.grid, occ, start, goal, shortcut=o.shortcut)
-
-    def reconfigure(
-        self,
-        q: np.ndarray,
-        target: np.ndarray,
-        obstacles: Sequence[Obstacle],
-        options: omrm.OMRMOptions | None = None,
-    ) -> omrm.OMRMResult:
-        """OMRM for one waypoint: the free candidate for ``target`` nearest to ``q``."""
-        return omrm.reconfigure(self.database, q, target, obstacles, options or self.options.omrm)
-
-    def start_configuration(self, position: np.ndarray, obstacles: Sequence[Obstacle] = ()) -> np.ndarray:
-        """A free configuration reaching ``position`` (3,) [m], nearest to an upright home pose."""
-        home = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
-        res = omrm.reconfigure(
-            self.database, home, position, obstacles, replace(self.options.omrm, transition_check=False)
-        )
-        if not res.ok or res.q is None:
-            raise PlannerError(
-                f"no free configuration reaches the start position {np.round(position, 4).tolist()}: {res.reason}"
-            )
-        return res.q
-
-    # --- online and batch planning ---------------------------------------------------------
-    def session(
-        self,
-        q_start: np.ndarray,
-        goal: np.ndarray,
-        options: HybridOptions | None = None,
-        *,
-        keep_history: bool = True,
-    ) -> Session:
-        """A planning session from ``q_start`` (6,) [rad] to the tool position ``goal`` (3,) [m].
-
-        ``keep_history=False`` for sessions that run for as long as a task holds (the service):
-        see :class:`Session`.
-        """
-        return Session(self, q_start, goal, options or self.options, keep_history=keep_history)
-
-    def plan(
-        self,
-        q_start: np.ndarray,
-        goal: np.ndarray,
-        obstacles_at: Callable[[float], Sequence[Obstacle]],
-        *,
-        dt: float = 0.02,
-        max_duration_s: float = 30.0,
-        options: HybridOptions | None = None,
-    ) -> PlanResult:
-        """Run a session against a time-varying world until the goal, a failure or the time limit.
-
-        Args:
-            q_start: (6,) start configuration [rad].
-            goal: (3,) goal tool position [m].
-            obstacles_at: the world at time t [s] (the obstacles a sensor would report then).
-            dt: control period [s].
-            max_duration_s: give up (state ``failed``) after this much simulated time [s].
-        """
-        s = self.session(q_start, goal, options)
-        times, qs, tools = [0.0], [s.q.copy()], [K.tool_position(self.robot, s.q)[0]]
-        t = 0.0
-        while t < max_duration_s and s.state not in ("goal_reached", "failed"):
-            t += dt
-            r = s.step(obstacles_at(t), dt, t=t)
-            times.append(t)
-            qs.append(r.q.copy())
-            tools.append(r.tool)
-        if s.state not in ("goal_reached", "failed"):
-            s._emit("failed", t, f"goal not reached within {max_duration_s} s")
-            s.state = "failed"
-        return PlanResult(
-            times=np.array(times),
-            q=np.array(qs),
-            tool=np.array(tools),
-            events=tuple(s.events),
-            reached_goal=s.state == "goal_reached",
-            final_state=s.state,
-            astar_ms=np.array(s.astar_ms),
-            omrm_ms=np.array(s.omrm_ms),
-            tracking_error=np.array(s.tracking_error),
-            waypoints=s.waypoints.copy() if s.waypoints is not None else np.zeros((0, 3)),
-            slowed_ticks=s.slowed_ticks,
-            reconfigurations_avoided=s.reconfigurations_avoided,
-            returns_deferred=s.returns_deferred,
-        )
 
 
 class Session:

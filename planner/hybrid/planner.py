@@ -1,0 +1,146 @@
+"""The hybrid planner: A* paths, OMRM, sessions and batch plans (see :mod:`planner.hybrid`)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from planner import astar, omrm
+from planner import kinematics as K
+from planner.astar import GridSpec, PathResult
+from planner.database import ConfigurationDatabase
+from planner.errors import InvalidInput, PlannerError
+from planner.obstacles import Obstacle
+from planner.robot import RobotModel
+
+from .options import HybridOptions, PlanResult
+from .session import Session
+
+
+class HybridPlanner:
+    """Robot, database, grid and options: everything a plan needs that does not change.
+
+    Args:
+        robot: the robot model.
+        database: the configuration database for ``robot``.
+        grid: placement and resolution of the A* grid in the base frame.
+        options: planner settings.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        database: ConfigurationDatabase,
+        grid: GridSpec | None = None,
+        options: HybridOptions | None = None,
+    ) -> None:
+        if database.robot.kinematics_hash != robot.kinematics_hash:
+            raise InvalidInput(f"database was built for robot {database.robot.name!r}, not {robot.name!r}")
+        self.robot = robot
+        self.database = database
+        self.grid = grid or GridSpec()
+        self.options = options or HybridOptions()
+
+    # --- single queries (the service's /path and /reconfigure) -----------------------------
+    def inflation(self, options: HybridOptions | None = None) -> float:
+        o = options or self.options
+        return o.ee_clearance + o.safety_distance
+
+    def path(
+        self,
+        start: np.ndarray,
+        goal: np.ndarray,
+        obstacles: Sequence[Obstacle],
+        options: HybridOptions | None = None,
+    ) -> PathResult:
+        """A* tool path from ``start`` (3,) to ``goal`` (3,) [m] around ``obstacles``."""
+        o = options or self.options
+        occ = astar.occupancy(self.grid, obstacles, self.inflation(o))
+        return astar.plan_path(self.grid, occ, start, goal, shortcut=o.shortcut)
+
+    def reconfigure(
+        self,
+        q: np.ndarray,
+        target: np.ndarray,
+        obstacles: Sequence[Obstacle],
+        options: omrm.OMRMOptions | None = None,
+    ) -> omrm.OMRMResult:
+        """OMRM for one waypoint: the free candidate for ``target`` nearest to ``q``."""
+        return omrm.reconfigure(self.database, q, target, obstacles, options or self.options.omrm)
+
+    def start_configuration(self, position: np.ndarray, obstacles: Sequence[Obstacle] = ()) -> np.ndarray:
+        """A free configuration reaching ``position`` (3,) [m], nearest to an upright home pose."""
+        home = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
+        res = omrm.reconfigure(
+            self.database, home, position, obstacles, replace(self.options.omrm, transition_check=False)
+        )
+        if not res.ok or res.q is None:
+            raise PlannerError(
+                f"no free configuration reaches the start position {np.round(position, 4).tolist()}: {res.reason}"
+            )
+        return res.q
+
+    # --- online and batch planning ---------------------------------------------------------
+    def session(
+        self,
+        q_start: np.ndarray,
+        goal: np.ndarray,
+        options: HybridOptions | None = None,
+        *,
+        keep_history: bool = True,
+    ) -> Session:
+        """A planning session from ``q_start`` (6,) [rad] to the tool position ``goal`` (3,) [m].
+
+        ``keep_history=False`` for sessions that run for as long as a task holds (the service):
+        see :class:`Session`.
+        """
+        return Session(self, q_start, goal, options or self.options, keep_history=keep_history)
+
+    def plan(
+        self,
+        q_start: np.ndarray,
+        goal: np.ndarray,
+        obstacles_at: Callable[[float], Sequence[Obstacle]],
+        *,
+        dt: float = 0.02,
+        max_duration_s: float = 30.0,
+        options: HybridOptions | None = None,
+    ) -> PlanResult:
+        """Run a session against a time-varying world until the goal, a failure or the time limit.
+
+        Args:
+            q_start: (6,) start configuration [rad].
+            goal: (3,) goal tool position [m].
+            obstacles_at: the world at time t [s] (the obstacles a sensor would report then).
+            dt: control period [s].
+            max_duration_s: give up (state ``failed``) after this much simulated time [s].
+        """
+        s = self.session(q_start, goal, options)
+        times, qs, tools = [0.0], [s.q.copy()], [K.tool_position(self.robot, s.q)[0]]
+        t = 0.0
+        while t < max_duration_s and s.state not in ("goal_reached", "failed"):
+            t += dt
+            r = s.step(obstacles_at(t), dt, t=t)
+            times.append(t)
+            qs.append(r.q.copy())
+            tools.append(r.tool)
+        if s.state not in ("goal_reached", "failed"):
+            s._emit("failed", t, f"goal not reached within {max_duration_s} s")
+            s.state = "failed"
+        return PlanResult(
+            times=np.array(times),
+            q=np.array(qs),
+            tool=np.array(tools),
+            events=tuple(s.events),
+            reached_goal=s.state == "goal_reached",
+            final_state=s.state,
+            astar_ms=np.array(s.astar_ms),
+            omrm_ms=np.array(s.omrm_ms),
+            tracking_error=np.array(s.tracking_error),
+            waypoints=s.waypoints.copy() if s.waypoints is not None else np.zeros((0, 3)),
+            slowed_ticks=s.slowed_ticks,
+            reconfigurations_avoided=s.reconfigurations_avoided,
+            returns_deferred=s.returns_deferred,
+        )
