@@ -12,6 +12,7 @@ default, with a progress bar) and cached. Tests pass a small one to :func:`open_
 from __future__ import annotations
 
 import logging
+import sys
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -179,12 +180,16 @@ def open_runtime(
     )
     if viewer is not None:
         _wire_viewer(viewer, rt)
+    switch = sys.getswitchinterval()
+    if settings.gil_switch_interval_s is not None:
+        sys.setswitchinterval(settings.gil_switch_interval_s)
     control.start()
     try:
         if viewer is not None:
             viewer.start()
         yield rt
     finally:
+        sys.setswitchinterval(switch)
         if viewer is not None:
             viewer.stop()
         replay.stop()

@@ -85,6 +85,15 @@ class Settings(BaseSettings):
         "(server.pacing; 1 = unpaced): leaves the interpreter lock to the control loop under saturating load "
         "(reliability bench, 3 runs each: control period p99 65 ms unpaced, 43 ms at 0.6)",
     )
+    gil_switch_interval_s: float | None = Field(
+        default=0.001,
+        gt=0.0,
+        le=0.1,
+        description="the interpreter's thread switch interval while the service runs (sys.setswitchinterval; "
+        "None: leave Python's 5 ms): how long a thread that wants the interpreter lock, such as the control "
+        "loop's, waits behind a busy one (reliability bench, 2 runs each: tick p99 18-26 -> 13-14 ms, "
+        "control period p99 at the offered load 45-60 -> 32-35 ms)",
+    )
     batch_workers: int = Field(
         default=1,
         ge=1,

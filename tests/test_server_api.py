@@ -382,3 +382,14 @@ def test_landing_page_and_static_files(client):
     assert js.status_code == 200 and "/ws/state" in js.text and "viewer_port" in js.text
     assert "http" not in client.get("/static/style.css").text  # nothing fetched from elsewhere
     assert client.get("/docs").status_code == 200 and "/obstacles" in client.get("/openapi.json").text
+
+
+def test_the_service_sets_the_switch_interval_while_it_runs_and_restores_it() -> None:
+    """The control loop's thread waits at most gil_switch_interval_s behind a busy thread."""
+    import sys
+
+    before = sys.getswitchinterval()
+    with make_client(gil_switch_interval_s=0.002) as c:
+        assert c.get("/health").status_code == 200
+        assert sys.getswitchinterval() == pytest.approx(0.002)
+    assert sys.getswitchinterval() == pytest.approx(before)
