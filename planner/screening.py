@@ -43,6 +43,14 @@ from planner.ranking import LazyRanking, _decode, _nearest, _ranked_upto, _rmse_
 from planner.robot import RobotModel
 
 
+@njit(cache=True, inline="always")
+def _hint_to_front(hint, h, k, m):  # type: ignore[no-untyped-def]
+    """Pair (k, m) to the front of the hint list (2 H,), entries 0..h-1 one place back (entry h is dropped)."""
+    for g in range(h, 0, -1):
+        hint[2 * g], hint[2 * g + 1] = hint[2 * g - 2], hint[2 * g - 1]
+    hint[0], hint[1] = k, m
+
+
 @njit(cache=True)
 def _screen_kernel(  # type: ignore[no-untyped-def]
     idx, words, psi, grid, phi, key, perm, bstart, state, limit, q_cur, lower, upper, origins, axes, cap_frame, cap_a, cap_b, tool_T,
@@ -103,9 +111,7 @@ def _screen_kernel(  # type: ignore[no-untyped-def]
                 done += 1
             _capsule_segment(F, cap_frame, cap_a, cap_b, hk, segs)
             if _pair_collides(segs, 0, hk, hm, cap_radius, ob, safety, tol, hit_margin):
-                for g in range(h, 0, -1):  # to the front
-                    hint[2 * g], hint[2 * g + 1] = hint[2 * g - 2], hint[2 * g - 1]
-                hint[0], hint[1] = hk, hm
+                _hint_to_front(hint, h, hk, hm)
                 hit = True
                 break
         if hit:
@@ -120,10 +126,10 @@ def _screen_kernel(  # type: ignore[no-untyped-def]
             False,
         )  # fmt: skip
         if status == COLLIDING:
-            if found[0] >= 0:  # a new colliding pair (the hinted ones did not collide): in front
-                for g in range(H - 1, 0, -1):
-                    hint[2 * g], hint[2 * g + 1] = hint[2 * g - 2], hint[2 * g - 1]
-                hint[0], hint[1] = found[0], found[1]
+            if (
+                found[0] >= 0
+            ):  # a new colliding pair (the hinted ones did not collide): in front, the oldest out
+                _hint_to_front(hint, H - 1, found[0], found[1])
             continue
         if use_cone:
             zz = 0.0
