@@ -168,10 +168,8 @@ class ControlLoop:
                 else:
                     self._stale = False
                     self.state.record("feed_ok", "obstacle feed back")
-            untold, self._halt_untold = self._halt_untold, None
         controller = self._controller
-        if untold is not None:
-            self._tell(controller, "on_halt", now, untold)
+        self._tell_halt(controller, now)
         if controller is None or stale:
             return
         try:
@@ -202,10 +200,15 @@ class ControlLoop:
                     self.driver.command(target)
                     return True
                 self._halt_stale(f"obstacle feed silent for {age:.3f} s (during a tick): arm halted")
-            untold, self._halt_untold = self._halt_untold, None
-        if untold is not None:
-            self._tell(self._controller, "on_halt", now, untold)
+        self._tell_halt(self._controller, now)
         return False
+
+    def _tell_halt(self, controller: Controller | None, now: float) -> None:
+        """Tell ``controller`` of a stale-feed halt it has not been told of (this thread's or the watchdog's)."""
+        with self._drive_lock:
+            reason, self._halt_untold = self._halt_untold, None
+        if reason is not None:
+            self._tell(controller, "on_halt", now, reason)
 
     def _halt_stale(self, reason: str) -> None:
         """Halt for a stale feed and record it (caller holds ``_drive_lock``); the controller is told later."""
