@@ -203,6 +203,16 @@ def _requests() -> tuple[tuple[str, bytes], tuple[str, bytes]]:
     return ("/reconfigure", json.dumps(RECONFIGURE).encode()), ("/path", json.dumps(PATH).encode())
 
 
+TRANSPORT_ERRORS = (OSError, asyncio.IncompleteReadError, TimeoutError, ValueError)  # what LeanHttp raises
+
+
+async def _scheduled(t_mono: float) -> float:
+    """Sleep until monotonic ``t_mono`` [s]; returns that time on the ``perf_counter`` clock, so a
+    latency counts from the scheduled send (a late wake-up is part of it: no coordinated omission)."""
+    await asyncio.sleep(max(0.0, t_mono - time.monotonic()))
+    return t_mono - time.monotonic() + time.perf_counter()
+
+
 async def _load(
     svc: Any,
     duration: float,
@@ -257,14 +267,13 @@ async def _load(
                 path, body = plan[i % 2]
                 i += 1
                 if rate_hz:
-                    await asyncio.sleep(max(0.0, next_t - time.monotonic()))
-                    t0 = next_t - time.monotonic() + time.perf_counter()  # the scheduled time
+                    t0 = await _scheduled(next_t)
                     next_t += 1.0 / rate_hz
                 else:
                     t0 = time.perf_counter()
                 try:
                     status, data = await http.request("POST", path, body)
-                except (OSError, asyncio.IncompleteReadError, TimeoutError, ValueError):
+                except TRANSPORT_ERRORS:
                     errors += 1
                     continue
                 latencies[path].append((time.perf_counter() - t0) * 1e3)
@@ -279,14 +288,13 @@ async def _load(
         next_t = t_start
         try:
             for _ in range(int(duration * PROBE_HZ) + 1):
-                await asyncio.sleep(max(0.0, next_t - time.monotonic()))
+                t0 = await _scheduled(next_t)
                 if time.monotonic() >= deadline:
                     break
-                t0 = next_t - time.monotonic() + time.perf_counter()  # the scheduled time
                 next_t += 1.0 / PROBE_HZ
                 try:
                     status, _ = await http.request("GET", "/health")
-                except (OSError, asyncio.IncompleteReadError, TimeoutError, ValueError):
+                except TRANSPORT_ERRORS:
                     continue
                 if status == 200:
                     latencies["/health"].append((time.perf_counter() - t0) * 1e3)
