@@ -31,28 +31,25 @@ def default_checker(robot: RobotModel) -> FclChecker:
     return ch
 
 
-def _as_joint_vector(q: object, n: int) -> np.ndarray:
+def _finite_vector(value: object, n: int, name: str, what: str, unit: str) -> np.ndarray:
+    """``value`` as a contiguous finite (n,) float64 array, or InvalidInput naming ``name``."""
     try:
-        arr = np.asarray(q, dtype=np.float64)
+        arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise InvalidInput(f"q_current must be a ({n},) vector of joint angles [rad]; got {q!r}") from exc
+        raise InvalidInput(f"{name} must be a ({n},) {what} [{unit}]; got {value!r}") from exc
     if arr.shape != (n,):
-        raise InvalidInput(f"q_current must have shape ({n},) [rad]; got {arr.shape}")
+        raise InvalidInput(f"{name} must have shape ({n},) [{unit}]; got {arr.shape}")
     if not np.isfinite(arr).all():
-        raise InvalidInput(f"q_current must be finite (no NaN or inf); got {arr.tolist()}")
+        raise InvalidInput(f"{name} must be finite (no NaN or inf); got {arr.tolist()}")
     return np.ascontiguousarray(arr)
+
+
+def _as_joint_vector(q: object, n: int) -> np.ndarray:
+    return _finite_vector(q, n, "q_current", "vector of joint angles", "rad")
 
 
 def _as_target(x: object) -> np.ndarray:
-    try:
-        arr = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInput(f"target must be a (3,) position [m]; got {x!r}") from exc
-    if arr.shape != (3,):
-        raise InvalidInput(f"target must have shape (3,) [m]; got {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise InvalidInput(f"target must be finite (no NaN or inf); got {arr.tolist()}")
-    return np.ascontiguousarray(arr)
+    return _finite_vector(x, 3, "target", "position", "m")
 
 
 # --- the algorithm ------------------------------------------------------------------------
