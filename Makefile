@@ -16,8 +16,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 lint: install
-	$(VENV)/bin/ruff check planner server tests
-	$(VENV)/bin/ruff format --check planner server tests
+	$(VENV)/bin/ruff check planner server benchmarks cli tests
+	$(VENV)/bin/ruff format --check planner server benchmarks cli tests
 
 typecheck: install
 	$(VENV)/bin/mypy

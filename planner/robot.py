@@ -67,6 +67,7 @@ class RobotModel:
     mounting_plane_z: float  # [m]
     singularity_det_min: float  # [m^3]
     max_joint_speed: float  # [rad/s]
+    home_q: np.ndarray  # (n,) [rad] the start/rest pose (``home_q_deg`` in robot.yaml)
     settings: dict
 
     @property
@@ -113,6 +114,7 @@ class RobotModel:
             "links": list(self.links),
             "tool_offset": self.tool_offset,
             "mounting_plane_z": self.mounting_plane_z,
+            "home_q": self.home_q.tolist(),
             "kinematics_hash": self.kinematics_hash,
         }
 
@@ -131,18 +133,8 @@ def _transform(xyz: np.ndarray | None = None, R: np.ndarray | None = None) -> np
     return T
 
 
-@functools.lru_cache(maxsize=16)
-def load_robot(name: str = "ur5e", tool_offset: float | None = None) -> RobotModel:
-    """Load ``robots/<name>/`` into a :class:`RobotModel` (cached per name and tool offset).
-
-    Args:
-        name: robot folder name, e.g. ``"ur5e"`` or ``"ur10e"``.
-        tool_offset: tcp distance from the flange [m]; ``None`` takes the settings file's value.
-
-    Raises:
-        RobotModelError: unknown name (the message lists the available robots), or a URDF or
-            settings file that does not describe a 6-joint serial arm with the named links.
-    """
+def _read_settings(name: str) -> tuple[dict, Path, object]:
+    """``robots/<name>/robot.yaml``, the URDF's path and the parsed URDF (yourdfpy)."""
     import yourdfpy
 
     folder = robots_dir() / name
@@ -155,22 +147,22 @@ def load_robot(name: str = "ur5e", tool_offset: float | None = None) -> RobotMod
         urdf = yourdfpy.URDF.load(str(urdf_path), build_scene_graph=False, load_meshes=False)
     except Exception as exc:  # a broken file must say which file
         raise RobotModelError(f"robot {name!r}: cannot read {settings_path} or its URDF: {exc}") from exc
+    return settings, urdf_path, urdf
 
-    base = settings.get("base_link", "base_link")
-    tool_link = settings.get("tool_link", "tcp")
-    flange_link = settings.get("flange_link", "flange")
-    offset = float(settings.get("tool_offset_m", 0.0) if tool_offset is None else tool_offset)
-    if not np.isfinite(offset) or not 0.0 <= offset <= 0.5:
-        raise RobotModelError(f"tool offset must be in [0, 0.5] m, got {offset}")
 
-    # Walk the chain from the base: child joint of each link.
+def _walk_chain(name: str, urdf: object, base: str) -> tuple[list, dict[str, tuple[int, np.ndarray]]]:
+    """The actuated joints from ``base`` with their folded origins, and each link's (frame, frame_T_link).
+
+    Fixed joints fold into the next actuated joint's origin; a link hanging off a fixed joint
+    moves with the frame of the last actuated joint before it.
+    """
     joints_by_parent: dict[str, list] = {}
-    for j in urdf.robot.joints:
+    for j in urdf.robot.joints:  # type: ignore[attr-defined]
         joints_by_parent.setdefault(j.parent, []).append(j)
-    chain = []  # (joint, origin) for actuated joints; fixed joints fold into the next origin
+    chain = []  # (joint, origin) for actuated joints
     pending = np.eye(4)
     link = base
-    fixed_T: dict[str, tuple[int, np.ndarray]] = {base: (0, np.eye(4))}  # link -> (frame, frame_T_link)
+    fixed_T: dict[str, tuple[int, np.ndarray]] = {base: (0, np.eye(4))}
     while link in joints_by_parent:
         children = joints_by_parent[link]
         if len(children) != 1:
@@ -192,23 +184,13 @@ def load_robot(name: str = "ur5e", tool_offset: float | None = None) -> RobotMod
         link = j.child
     if len(chain) != N_JOINTS:
         raise RobotModelError(f"robot {name!r}: need {N_JOINTS} revolute joints, found {len(chain)}")
-    for needed in (flange_link, tool_link):
-        if needed not in fixed_T or fixed_T[needed][0] != N_JOINTS:
-            raise RobotModelError(f"robot {name!r}: link {needed!r} must hang off the last joint")
+    return chain, fixed_T
 
-    joint_names = tuple(j.name for j, _ in chain)
-    lower = np.array([j.limit.lower if j.limit is not None else -2 * np.pi for j, _ in chain], dtype=float)
-    upper = np.array([j.limit.upper if j.limit is not None else 2 * np.pi for j, _ in chain], dtype=float)
-    vel = np.array([j.limit.velocity if j.limit is not None else np.pi for j, _ in chain], dtype=float)
-    origins = np.stack([o for _, o in chain])
-    axes = np.stack([np.asarray(j.axis if j.axis is not None else (0, 0, 1), dtype=float) for j, _ in chain])
-    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
-    frame_names = (base, *(j.child for j, _ in chain))
-    last_T_flange = fixed_T[flange_link][1]
-    last_T_tool = last_T_flange @ _transform(np.array([0.0, 0.0, offset]))
 
+def _capsules(name: str, urdf: object, fixed_T: dict[str, tuple[int, np.ndarray]]) -> tuple[list, ...]:
+    """Every collision cylinder as a capsule: (links, frames, segment starts, segment ends, radii)."""
     cap_link, cap_frame, cap_a, cap_b, cap_r = [], [], [], [], []
-    for lk in urdf.robot.links:
+    for lk in urdf.robot.links:  # type: ignore[attr-defined]
         for c in lk.collisions:
             if c.geometry.cylinder is None:
                 raise RobotModelError(
@@ -226,7 +208,11 @@ def load_robot(name: str = "ur5e", tool_offset: float | None = None) -> RobotMod
             cap_r.append(float(c.geometry.cylinder.radius))
     if not cap_link:
         raise RobotModelError(f"robot {name!r}: the URDF has no collision geometry")
+    return cap_link, cap_frame, cap_a, cap_b, cap_r
 
+
+def _self_pairs(name: str, cap_link: list[str], settings: dict) -> np.ndarray:
+    """(P, 2) capsule index pairs of different links not listed in ``self_collision_skip``."""
     link_names = set(cap_link)
     skip = set()
     for pair in settings.get("self_collision_skip", []):
@@ -240,45 +226,82 @@ def load_robot(name: str = "ur5e", tool_offset: float | None = None) -> RobotMod
         for k in range(i + 1, len(cap_link))
         if cap_link[i] != cap_link[k] and frozenset((cap_link[i], cap_link[k])) not in skip
     ]
+    return np.array(pairs, dtype=np.int64).reshape(-1, 2)
+
+
+def _home(name: str, settings: dict, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """(n,) [rad] ``home_q_deg`` of robot.yaml, checked: n finite angles within the joint limits."""
+    if "home_q_deg" not in settings:
+        raise RobotModelError(f"robot {name!r}: robot.yaml needs home_q_deg, {N_JOINTS} joint angles [deg]")
+    try:
+        home = np.deg2rad(np.asarray(settings["home_q_deg"], dtype=np.float64))
+    except (TypeError, ValueError) as exc:
+        raise RobotModelError(f"robot {name!r}: home_q_deg must be {N_JOINTS} numbers [deg]: {exc}") from exc
+    if home.shape != (N_JOINTS,) or not np.all(np.isfinite(home)):
+        raise RobotModelError(f"robot {name!r}: home_q_deg must be {N_JOINTS} finite numbers [deg]")
+    if np.any(home < lower) or np.any(home > upper):
+        raise RobotModelError(f"robot {name!r}: home_q_deg lies outside the joint limits")
+    return home
+
+
+@functools.lru_cache(maxsize=16)
+def load_robot(name: str = "ur5e", tool_offset: float | None = None) -> RobotModel:
+    """Load ``robots/<name>/`` into a :class:`RobotModel` (cached per name and tool offset).
+
+    Args:
+        name: robot folder name, e.g. ``"ur5e"`` or ``"ur10e"``.
+        tool_offset: tcp distance from the flange [m]; ``None`` takes the settings file's value.
+
+    Raises:
+        RobotModelError: unknown name (the message lists the available robots), or a URDF or
+            settings file that does not describe a 6-joint serial arm with the named links.
+    """
+    settings, urdf_path, urdf = _read_settings(name)
+    base = settings.get("base_link", "base_link")
+    tool_link = settings.get("tool_link", "tcp")
+    flange_link = settings.get("flange_link", "flange")
+    offset = float(settings.get("tool_offset_m", 0.0) if tool_offset is None else tool_offset)
+    if not np.isfinite(offset) or not 0.0 <= offset <= 0.5:
+        raise RobotModelError(f"tool offset must be in [0, 0.5] m, got {offset}")
+    chain, fixed_T = _walk_chain(name, urdf, base)
+    for needed in (flange_link, tool_link):
+        if needed not in fixed_T or fixed_T[needed][0] != N_JOINTS:
+            raise RobotModelError(f"robot {name!r}: link {needed!r} must hang off the last joint")
+
+    lower = np.array([j.limit.lower if j.limit is not None else -2 * np.pi for j, _ in chain], dtype=float)
+    upper = np.array([j.limit.upper if j.limit is not None else 2 * np.pi for j, _ in chain], dtype=float)
+    axes = np.stack([np.asarray(j.axis if j.axis is not None else (0, 0, 1), dtype=float) for j, _ in chain])
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    last_T_flange = fixed_T[flange_link][1]
+    cap_link, cap_frame, cap_a, cap_b, cap_r = _capsules(name, urdf, fixed_T)
     plane_skip = set(settings.get("plane_check_skip", []))
     model = RobotModel(
         name=name,
         urdf_path=urdf_path,
-        joint_names=joint_names,
+        joint_names=tuple(j.name for j, _ in chain),
         lower=lower,
         upper=upper,
-        velocity_limit=vel,
-        joint_origin=origins,
+        velocity_limit=np.array(
+            [j.limit.velocity if j.limit is not None else np.pi for j, _ in chain], dtype=float
+        ),
+        joint_origin=np.stack([o for _, o in chain]),
         joint_axis=axes,
-        frame_names=frame_names,
+        frame_names=(base, *(j.child for j, _ in chain)),
         last_T_flange=last_T_flange,
-        last_T_tool=last_T_tool,
+        last_T_tool=last_T_flange @ _transform(np.array([0.0, 0.0, offset])),
         tool_offset=offset,
         capsule_link=tuple(cap_link),
         capsule_frame=np.array(cap_frame, dtype=np.int64),
         capsule_a=np.array(cap_a),
         capsule_b=np.array(cap_b),
         capsule_radius=np.array(cap_r),
-        self_pairs=np.array(pairs, dtype=np.int64).reshape(-1, 2),
+        self_pairs=_self_pairs(name, cap_link, settings),
         plane_checked=np.array([lk not in plane_skip for lk in cap_link]),
         mounting_plane_z=float(settings.get("mounting_plane_z_m", 0.0)),
         singularity_det_min=float(settings.get("singularity_det_min_m3", 0.0)),
         max_joint_speed=float(settings.get("max_joint_speed_rad_s", 1.0)),
+        home_q=_home(name, settings, lower, upper),
         settings=settings,
     )
-    _freeze(
-        model.lower,
-        model.upper,
-        model.velocity_limit,
-        model.joint_origin,
-        model.joint_axis,
-        model.last_T_flange,
-        model.last_T_tool,
-        model.capsule_frame,
-        model.capsule_a,
-        model.capsule_b,
-        model.capsule_radius,
-        model.self_pairs,
-        model.plane_checked,
-    )
+    _freeze(*(v for v in vars(model).values() if isinstance(v, np.ndarray)))
     return model

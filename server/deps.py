@@ -15,12 +15,12 @@ from fastapi import Depends, HTTPException, WebSocketException, status
 from starlette.requests import HTTPConnection
 
 from planner import RobotModel
-from server.control import ControlLoop
-from server.replay import ScenarioReplay
+from server.live.control import ControlLoop
+from server.live.replay import ScenarioReplay
+from server.live.tasks import TaskManager
+from server.live.world import World
 from server.runtime import Runtime
 from server.settings import Settings
-from server.tasks import TaskManager
-from server.world import World
 
 
 async def get_runtime(conn: HTTPConnection) -> Runtime:

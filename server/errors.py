@@ -28,8 +28,8 @@ from planner import (
     StartInCollision,
     UnreachableTarget,
 )
-from server.tasks import StartMismatch, TaskConflict, UnknownTask
-from server.world import UnknownObstacle
+from server.live.tasks import StartMismatch, TaskConflict, UnknownTask
+from server.live.world import UnknownObstacle
 
 log = logging.getLogger(__name__)
 

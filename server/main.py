@@ -15,11 +15,11 @@ from fastapi.staticfiles import StaticFiles
 
 from planner import ConfigurationDatabase, RobotModel
 from server import errors
-from server.middleware import BodySizeLimit
-from server.routes import api_router
+from server.api.middleware import BodySizeLimit
+from server.api.routes import api_router
+from server.api.ws_protocol import bounded_ws_protocol
 from server.runtime import Runtime, open_runtime
 from server.settings import Settings
-from server.ws_protocol import bounded_ws_protocol
 
 
 def create_app(
@@ -70,10 +70,10 @@ def create_app(
 
 
 def uvicorn_options(settings: Settings) -> dict[str, Any]:
-    """The uvicorn options the service runs with (``serve`` and ``server.testing.ServerThread``).
+    """The uvicorn options the service runs with (``serve`` and ``benchmarks.harness.ServerThread``).
 
     ``ws_max_size``: the hard WebSocket message limit (bigger: close 1009); ``ws``: uvicorn's
-    protocol with ``ws_send_buffer_bytes`` of send buffering per connection (``server.ws_protocol``);
+    protocol with ``ws_send_buffer_bytes`` of send buffering per connection (``server.api.ws_protocol``);
     ``access_log``: off unless ``settings.access_log``.
     """
     return {

@@ -30,17 +30,17 @@ from planner import (
     load_robot,
     scenario_names,
 )
-from server.control import ControlLoop
-from server.driver import Driver, SimulatedArm
 from server.errors import error_body
-from server.pacing import PacedThreadPool
-from server.planning import warm_up
-from server.replay import ScenarioReplay
+from server.live.control import ControlLoop
+from server.live.driver import Driver, SimulatedArm
+from server.live.pacing import PacedThreadPool
+from server.live.planning import warm_up
+from server.live.replay import ScenarioReplay
+from server.live.state import OperatorInputs, RobotState
+from server.live.tasks import TaskConflict, TaskManager
+from server.live.world import World
 from server.settings import Settings
-from server.state import OperatorInputs, RobotState
-from server.tasks import TaskConflict, TaskManager
-from server.viewer import Viewer
-from server.world import World
+from server.viewer.scene import Viewer
 
 log = logging.getLogger(__name__)
 

@@ -82,7 +82,7 @@ class Settings(BaseSettings):
         gt=0.0,
         le=1.0,
         description="largest share of the wall time the /path and /reconfigure threads compute back to back "
-        "(server.pacing; 1 = unpaced): leaves the interpreter lock to the control loop under saturating load "
+        "(server.live.pacing; 1 = unpaced): leaves the interpreter lock to the control loop under saturating load "
         "(reliability bench, 3 runs each: control period p99 65 ms unpaced, 43 ms at 0.6)",
     )
     gil_switch_interval_s: float | None = Field(

@@ -1,4 +1,4 @@
-"""The adaptive mode's hysteresis and speed scaling (planner/adaptive.py, planner/hybrid/session.py).
+"""The adaptive mode's hysteresis and speed scaling (planner/safety/adaptive.py, planner/hybrid/session.py).
 
 Issue 8, items 3 and 4: once reconfigured the arm stays in its configuration family while that
 is safe, a person whose required separation flickers (a hovering hand's tremor) or who moves
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from planner import collision
-from planner.adaptive import AdaptiveOptions
 from planner.hybrid import HybridOptions, HybridPlanner, Session
 from planner.obstacles import make_obstacle
+from planner.safety.adaptive import AdaptiveOptions
 from planner.scenarios import load_scenario
 from planner.scenarios.runner import run_scenario
 from planner.scenarios.schema import Jitter, Scenario
@@ -174,8 +174,8 @@ def test_speed_scale_keeps_the_directed_protective_distance(planner):
     """The tick's motion scaled by adaptive.speed_scale keeps, after the tick, the clearance to
     a person (ahead of the gripper's tip, or behind it) at least S_p with the robot's directed
     speed towards them (separation_margins at the scaled motion)."""
-    from planner import adaptive
-    from planner.separation import separation_margins
+    from planner.safety import adaptive
+    from planner.safety.separation import separation_margins
 
     robot, params = planner.robot, adaptive.separation_params(planner.robot, adaptive.AdaptiveOptions(), 0.02)
     rng = np.random.default_rng(7)
@@ -267,10 +267,10 @@ def _distance_to_polyline(p: np.ndarray, polyline: np.ndarray) -> float:
 
 
 def test_motion_time_is_the_executors_time(default_db):
-    """planner.ahead.motion_time against the executor itself: a session stepping a straight
+    """planner.hybrid.ahead.motion_time against the executor itself: a session stepping a straight
     joint motion at the same bounds takes the same time (to a tick); a wrist-3 turn, which does
     not move the tool point, takes exactly its joint time."""
-    from planner import ahead
+    from planner.hybrid import ahead
 
     robot = default_db.robot
     turn = START_Q + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.7])
@@ -293,7 +293,7 @@ def test_motion_time_is_the_executors_time(default_db):
 
 
 def test_index_within_and_corridor_deviation(default_db):
-    from planner import ahead
+    from planner.hybrid import ahead
 
     wp = np.array([[0.0, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.2, 0.0], [0.0, 0.3, 0.0]])
     start = np.array([0.0, -0.05, 0.0])

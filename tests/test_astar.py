@@ -415,7 +415,7 @@ def test_merge_is_refused_when_its_chord_would_cross_an_occupied_cell() -> None:
 
 
 def test_paper_scene_path_is_free_and_matches_the_reference() -> None:
-    from planner.bench.astar import GOAL_M, INFLATION_M, START_M, scene
+    from benchmarks.astar import GOAL_M, INFLATION_M, START_M, scene
 
     grid = GridSpec()
     obstacles = scene()
@@ -552,7 +552,7 @@ def test_free_segments_keep_the_clearance(scene: tuple[list[Obstacle], float], u
 
 
 def test_benchmark_runs_quick() -> None:
-    from planner.bench.astar import run
+    from benchmarks.astar import run
 
     out = run(quick=True)
     assert out["suite"] == "astar"

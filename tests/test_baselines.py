@@ -12,11 +12,17 @@ import sys
 import numpy as np
 import pytest
 
+from benchmarks import compare
+from benchmarks.baselines import (
+    INSTALL_HINT,
+    BaselineUnavailable,
+    joint_change,
+    missing_dependency,
+    path_length,
+)
 from planner import collision as C
 from planner import kinematics as K
 from planner import omrm
-from planner.baselines import INSTALL_HINT, BaselineUnavailable, joint_change, missing_dependency, path_length
-from planner.bench import compare
 from planner.database import build_database
 from planner.errors import RobotModelError
 from planner.obstacles import make_obstacle
@@ -119,7 +125,7 @@ def test_path_contacts_finds_a_box_on_the_way_and_not_beside_it(db, checker):
 @pytest.fixture(scope="module")
 def tracik(db):
     pytest.importorskip("trac_ik")
-    from planner.baselines.trac_ik import TracIK
+    from benchmarks.baselines.trac_ik import TracIK
 
     # 50 ms instead of the 5 ms default: on a loaded shared machine the two solver threads can
     # miss 5 ms, and these tests are about the answers, not the speed.
@@ -173,7 +179,7 @@ def test_trac_ik_ignores_obstacles_and_hits_the_box(db, tracik, checker, sim1):
 
 def test_trac_ik_rejects_a_wrong_link_name_instead_of_crashing(db):
     pytest.importorskip("trac_ik")
-    from planner.baselines.trac_ik import TracIK
+    from benchmarks.baselines.trac_ik import TracIK
 
     with pytest.raises(RobotModelError, match="joints"):
         TracIK(db.robot, tip="no_such_link")
@@ -185,7 +191,7 @@ def test_trac_ik_rejects_a_wrong_link_name_instead_of_crashing(db):
 @pytest.fixture(scope="module")
 def sampling():
     pytest.importorskip("ompl")
-    from planner.baselines import sampling as S
+    from benchmarks.baselines import sampling as S
 
     return S
 
@@ -335,7 +341,7 @@ def test_missing_dependency_names_the_install_hint(monkeypatch):
 
 def test_missing_trac_ik_raises_baseline_unavailable(db, monkeypatch):
     monkeypatch.setitem(sys.modules, "trac_ik", None)
-    from planner.baselines.trac_ik import TracIK
+    from benchmarks.baselines.trac_ik import TracIK
 
     with pytest.raises(BaselineUnavailable, match="hybrid-planner\\[bench\\]"):
         TracIK(db.robot)

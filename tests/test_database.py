@@ -123,7 +123,7 @@ def test_complete_against_brute_force(ur5e, db, raw_db, sweep, rng):
 
 def _oracle_agrees(database, x) -> int:
     """The query equals the previous algorithm (every candidate recomputed from the tables)."""
-    from planner.bench.database import reference_query
+    from benchmarks.database import reference_query
 
     c = database.query(x)
     q, err, idx = reference_query(database, x)
@@ -545,7 +545,7 @@ def test_ensure_database_builds_caches_and_rebuilds(ur5e, monkeypatch, tmp_path,
 def test_cli_build_and_info(monkeypatch, tmp_path, capsys):
     import json
 
-    from planner import cli
+    from cli import main as cli
 
     out = tmp_path / "cli.hpdb"
     assert cli.main(["db", "build", "--step-deg", "15", "--out", str(out), "--quiet"]) == 0
@@ -591,7 +591,7 @@ def test_default_database_loads_within_a_second(ur5e, default_db):
 
 
 def test_paper_layout_counts_match_brute_force(ur5e):
-    from planner.bench.database import paper_layout
+    from benchmarks.database import paper_layout
 
     step = 30.0  # 12^5 configurations
     layout = paper_layout(ur5e, step)
@@ -609,7 +609,7 @@ def test_paper_layout_counts_match_brute_force(ur5e):
 
 @pytest.mark.slow
 def test_benchmark_quick_run_reports_every_metric():
-    from planner.bench.database import run
+    from benchmarks.database import run
 
     m = run(quick=True)["metrics"]
     for key in ("build_s", "bytes", "configurations", "cells", "load_s", "query_us_median", "query_us_p99"):

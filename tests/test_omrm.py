@@ -107,7 +107,7 @@ def test_rmse_kernel_matches_numpy(db, q_start, rng):
 def test_compact_rmse_is_the_rmse_of_the_built_angles_bit_for_bit(db, q_start, seed):
     """OMRM ranks from the database's packed indices; its keys must be exactly the literal's,
     also for current configurations near the joint limits (where angles are not simply wrapped)."""
-    from planner.ranking import _rmse_compact_top
+    from planner.omrm.ranking import _rmse_compact_top
 
     rng = np.random.default_rng(seed)
     cands = db.query(X0 + rng.uniform(-0.1, 0.1, 3))
@@ -329,7 +329,7 @@ def test_transition_may_leave_a_close_start_but_not_approach(db, checker, q_star
 
 @pytest.mark.parametrize("seed", range(4))
 def test_lazy_ranking_is_the_stable_ranking(seed):
-    from planner.ranking import LazyRanking, _top
+    from planner.omrm.ranking import LazyRanking, _top
 
     rng = np.random.default_rng(seed)
     C_ = int(rng.integers(1, 4000))
@@ -351,7 +351,7 @@ def test_lazy_ranking_is_the_stable_ranking(seed):
 
 @pytest.mark.parametrize("seed", range(3))
 def test_screener_hands_out_exactly_the_candidates_layer_a_does_not_prove_colliding(db, q_start, seed):
-    from planner.screening import Screener
+    from planner.omrm.screening import Screener
 
     for target, obstacles in _scenes(db, q_start, 2, 400 + seed):
         ob = C.ObstacleSet.from_obstacles(obstacles)

@@ -12,7 +12,7 @@ from hypothesis.extra.numpy import arrays
 
 from planner.errors import InvalidInput
 from planner.obstacles import Obstacle, make_obstacle, quat_to_matrix
-from planner.prediction import VelocityEstimator, predict, swept_sphere
+from planner.safety.prediction import VelocityEstimator, predict, swept_sphere
 
 unit_quats = arrays(np.float64, (4,), elements=st.floats(-1.0, 1.0)).filter(lambda q: np.linalg.norm(q) > 0.1)
 velocities = arrays(np.float64, (3,), elements=st.floats(-2.0, 2.0)).filter(

@@ -25,9 +25,9 @@ from hypothesis import strategies as st
 from schemathesis.checks import positive_data_acceptance
 from server_fixtures import make_app
 
+from benchmarks.harness import ServerThread
 from server.main import create_app
 from server.settings import Settings
-from server.testing import ServerThread
 
 EXAMPLES_PER_OPERATION = 30
 # /plan simulates a whole run per request: fewer examples, short runs (see the hook below).

@@ -16,13 +16,13 @@ import pytest
 import websockets.sync.client
 from server_fixtures import PAPER_START_Q, make_app, make_client, small_database
 
+from benchmarks.harness import ServerThread
 from planner import HybridOptions
-from server import planning, tasks
-from server.control import STATS_WINDOW, ControlLoop
-from server.driver import SimulatedArm
-from server.state import RobotState
-from server.testing import ServerThread
-from server.world import MAX_WORLD_OBSTACLES, World
+from server.live import planning, tasks
+from server.live.control import STATS_WINDOW, ControlLoop
+from server.live.driver import SimulatedArm
+from server.live.state import RobotState
+from server.live.world import MAX_WORLD_OBSTACLES, World
 
 
 def box(i: int) -> dict:

@@ -29,9 +29,9 @@ import pytest
 import websockets
 from server_fixtures import PAPER_START_Q, SMALL_STEP_DEG, make_app
 
+from benchmarks.harness import ServerThread, ServiceProcess, port_is_free
 from planner import DatabaseError, ensure_database, load_database
 from planner.database import default_database_path
-from server.testing import ServerThread, ServiceProcess, port_is_free
 
 GOAL = [0.45, 0.25, 0.25]
 STALE_MS = 200.0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from planner.bench import reliability
+from benchmarks import reliability
 
 ROOT = Path(__file__).resolve().parent.parent
 

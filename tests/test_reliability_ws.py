@@ -26,7 +26,7 @@ import websockets
 from server_fixtures import make_app
 from websockets.exceptions import ConnectionClosed
 
-from server.testing import ServerThread
+from benchmarks.harness import ServerThread
 
 FLOOD_FRAMES = 20_000
 FLOOD_BUDGET_S = 30.0

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from planner.cli import main as cli_main
+from cli.main import main as cli_main
 from planner.errors import ScenarioError
 from planner.scenarios import Scenario, load_scenario, scenario_names
 from planner.scenarios.runner import run_scenario
@@ -170,8 +170,8 @@ def test_the_planners_directed_speed_bounds_the_executed_one(name, default_db):
     the planner kept it under (separation.directed_speeds at the tick's start), beyond the
     second-order difference between a tick's mean velocity and its initial one."""
     from planner import kinematics as K
+    from planner.safety.separation import directed_speeds, params_from_robot
     from planner.scenarios import verify as V
-    from planner.separation import directed_speeds, params_from_robot
 
     scenario = load_scenario(name)
     _, result = run_scenario(scenario, default_db, mode="adaptive")

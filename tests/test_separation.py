@@ -12,10 +12,10 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from planner import kinematics as K
-from planner import separation as S
 from planner.errors import InvalidInput, RobotModelError
 from planner.obstacles import make_obstacle
 from planner.robot import load_robot
+from planner.safety import separation as S
 
 # T_r = 0.1 s, T_s = 0.6 s, S_s <= 0.75 m, C = 0, Z_d = 0.02 m, Z_r = 0.01 m (the UR5e file's values).
 PARAMS = S.SeparationParams(

@@ -10,7 +10,7 @@ import time
 
 import httpx
 
-from server.testing import free_port, port_is_free
+from benchmarks.harness import free_port, port_is_free
 
 
 def _env() -> dict[str, str]:
@@ -21,7 +21,7 @@ def _env() -> dict[str, str]:
 
 def test_serve_prints_urls_answers_and_stops_cleanly():
     port, vport = free_port(), free_port()
-    cmd = [sys.executable, "-m", "planner.cli", "serve", "--port", str(port), "--viewer-port", str(vport)]
+    cmd = [sys.executable, "-m", "cli", "serve", "--port", str(port), "--viewer-port", str(vport)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=_env())
     lines: list[str] = []
     try:
@@ -42,7 +42,7 @@ def test_serve_prints_urls_answers_and_stops_cleanly():
 
 
 def test_serve_refuses_a_public_bind_without_a_token():
-    cmd = [sys.executable, "-m", "planner.cli", "serve", "--host", "0.0.0.0", "--port", str(free_port())]
+    cmd = [sys.executable, "-m", "cli", "serve", "--host", "0.0.0.0", "--port", str(free_port())]
     done = subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=30)
     assert done.returncode != 0
     assert "HYBRID_PLANNER_TOKEN" in done.stderr

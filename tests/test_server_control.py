@@ -1,4 +1,4 @@
-"""server.state, server.driver and server.control: the hooks the task control loop will use."""
+"""server.live.state, server.live.driver and server.live.control: the hooks the task control loop will use."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from planner import InvalidInput, make_obstacle, tool_position
-from server.control import ControlLoop
-from server.driver import SimulatedArm
-from server.state import HOME_Q, OperatorInputs, RobotState
-from server.world import World
+from server.live.control import ControlLoop
+from server.live.driver import SimulatedArm
+from server.live.state import HOME_Q, OperatorInputs, RobotState
+from server.live.world import World
 
 
 class Clock:

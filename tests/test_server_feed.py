@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 from server_fixtures import make_app
 
-from planner.cli import main as cli
-from server.feed import main as feed
-from server.testing import ServerThread, free_port
+from benchmarks.harness import ServerThread, free_port
+from cli.main import main as cli
+from server.clients.feed import main as feed
 
 TOKEN = "feed-cli-token"
 

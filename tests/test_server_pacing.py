@@ -1,4 +1,4 @@
-"""server.pacing: back-to-back jobs compute at most ``duty`` of the wall time; a job at an idle pool starts at once."""
+"""server.live.pacing: back-to-back jobs compute at most ``duty`` of the wall time; a job at an idle pool starts at once."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from server.pacing import PacedThreadPool
+from server.live.pacing import PacedThreadPool
 
 
 def busy(seconds: float) -> float:

@@ -10,11 +10,11 @@ import pytest
 from server_fixtures import PAPER_START_Q, make_client, small_database
 
 from planner import HybridPlanner, make_obstacle, tool_position
-from server.control import ControlLoop
-from server.driver import SimulatedArm
-from server.state import OperatorInputs, RobotState
-from server.tasks import TaskManager
-from server.world import World
+from server.live.control import ControlLoop
+from server.live.driver import SimulatedArm
+from server.live.state import OperatorInputs, RobotState
+from server.live.tasks import TaskManager
+from server.live.world import World
 
 GOAL = [0.45, 0.25, 0.25]
 BOX = {"id": "box", "kind": "box", "position": [0.45, 0.25, 0.4], "size": [0.3, 0.1, 0.1]}  # paper-sim-1
@@ -200,7 +200,7 @@ class Clock:
 def hand_stepped(ur5e, monkeypatch):
     """A task manager on a control loop that only ticks when the test says, all on one fake clock."""
     clock = Clock()
-    monkeypatch.setattr("server.world.time", clock)  # feed stamps on the same clock
+    monkeypatch.setattr("server.live.world.time", clock)  # feed stamps on the same clock
     world, state = World(), RobotState(ur5e, PAPER_START_Q)
     arm = SimulatedArm(ur5e, PAPER_START_Q, clock=clock)
     loop = ControlLoop(arm, state, world, rate_hz=50, stale_after_s=0.2)

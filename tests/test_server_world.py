@@ -1,4 +1,4 @@
-"""server.world: versioning, all-or-nothing updates, coalescing of feed frames, thread safety."""
+"""server.live.world: versioning, all-or-nothing updates, coalescing of feed frames, thread safety."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from planner import InvalidObstacle, make_obstacle
-from server.world import World, WorldUpdate, build_obstacles
+from server.live.world import World, WorldUpdate, build_obstacles
 
 
 def sphere(i: str, x: float = 0.0):

@@ -13,7 +13,7 @@ import websockets
 from server_fixtures import make_app
 from websockets.exceptions import ConnectionClosed
 
-from server.testing import ServerThread, port_is_free
+from benchmarks.harness import ServerThread, port_is_free
 
 TOKEN = "feed-token"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}

@@ -23,8 +23,8 @@ import websockets
 import yourdfpy
 from server_fixtures import PAPER_START_Q, make_app
 
+from benchmarks.harness import ServerThread, port_is_free
 from planner import make_obstacle
-from server.testing import ServerThread, port_is_free
 
 RATE_HZ = 100.0
 STALE_MS = 200.0

@@ -1,4 +1,4 @@
-"""server.viewer: viser starts on a free port, draws robot, obstacles, path and ghosts, stops and frees
+"""server.viewer.scene: viser starts on a free port, draws robot, obstacles, path and ghosts, stops and frees
 the port; and a headless-Chromium check that the landing page and the viewer really render."""
 
 from __future__ import annotations
@@ -13,14 +13,14 @@ import pytest
 from fastapi.testclient import TestClient
 from server_fixtures import small_database
 
+from benchmarks.harness import ServerThread, free_port, port_is_free
 from planner import link_frames, make_obstacle
-from server import viewer as viewer_module
+from server.live.state import HOME_Q, OperatorInputs, RobotState
+from server.live.world import World
 from server.main import create_app
 from server.settings import Settings
-from server.state import HOME_Q, OperatorInputs, RobotState
-from server.testing import ServerThread, free_port, port_is_free
-from server.viewer import Viewer
-from server.world import World
+from server.viewer import scene as viewer_module
+from server.viewer.scene import Viewer
 
 CHROMIUM = "/usr/bin/chromium"
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"

@@ -10,10 +10,10 @@ import pytest
 from fastapi.testclient import TestClient
 from server_fixtures import small_database
 
+from benchmarks.harness import free_port, port_is_free
 from planner import load_scenario
 from server.main import create_app
 from server.settings import Settings
-from server.testing import free_port, port_is_free
 
 
 @pytest.fixture(scope="module")

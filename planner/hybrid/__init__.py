@@ -19,8 +19,9 @@ Modules: :mod:`~planner.hybrid.options` (options, events, results),
 
 from __future__ import annotations
 
-from .options import EVENT_KINDS, MODES, Event, HybridOptions, PlanResult, StepResult
+from .options import MODES, HybridOptions
 from .planner import HybridPlanner
+from .results import EVENT_KINDS, Event, PlanResult, StepResult
 from .session import Session
 
 __all__ = [

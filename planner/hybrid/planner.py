@@ -15,7 +15,8 @@ from planner.errors import InvalidInput, PlannerError
 from planner.obstacles import Obstacle
 from planner.robot import RobotModel
 
-from .options import HybridOptions, PlanResult
+from .options import HybridOptions
+from .results import PlanResult
 from .session import Session
 
 
@@ -71,10 +72,13 @@ class HybridPlanner:
         return omrm.reconfigure(self.database, q, target, obstacles, options or self.options.omrm)
 
     def start_configuration(self, position: np.ndarray, obstacles: Sequence[Obstacle] = ()) -> np.ndarray:
-        """A free configuration reaching ``position`` (3,) [m], nearest to an upright home pose."""
-        home = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
+        """A free configuration reaching ``position`` (3,) [m], nearest to the robot's home pose."""
         res = omrm.reconfigure(
-            self.database, home, position, obstacles, replace(self.options.omrm, transition_check=False)
+            self.database,
+            self.robot.home_q,
+            position,
+            obstacles,
+            replace(self.options.omrm, transition_check=False),
         )
         if not res.ok or res.q is None:
             raise PlannerError(

@@ -10,13 +10,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planner import adaptive, ahead, astar, collision, fallback, omrm
+from planner import astar, collision, fallback, omrm
 from planner import kinematics as K
 from planner.errors import InvalidInput, NoPath, OutsideGrid
+from planner.hybrid import ahead
 from planner.obstacles import Obstacle
 from planner.refine import pseudo_inverse_steps
+from planner.safety import adaptive
 
-from .options import Event, HybridOptions, StepResult
+from .options import HybridOptions
+from .results import Event, StepResult
 
 if TYPE_CHECKING:
     from .planner import HybridPlanner
@@ -306,7 +309,7 @@ class Session:
         """The reconfiguration to use instead of ``res`` (the one for waypoint k): OMRM's pick
         for a waypoint ahead, reached while the tool advances along the path, when it keeps
         the tool in the A* corridor and is expected to reach the goal sooner
-        (:func:`planner.ahead.choose`). Sets ``self.k`` to the waypoint the answer reaches."""
+        (:func:`planner.hybrid.ahead.choose`). Sets ``self.k`` to the waypoint the answer reaches."""
         assert self.waypoints is not None and res.q is not None
         wp, picks = self.waypoints, {self.k: res}
 
@@ -500,7 +503,7 @@ class Session:
         self, q_next: np.ndarray, dt: float, view: adaptive.SafetyView, prior_scale: float
     ) -> np.ndarray | None:
         """Scale the tick's motion to the adaptive mode's speed limit (the directed speed
-        towards each person, :func:`planner.adaptive.speed_scale`); None when the arm must hold."""
+        towards each person, :func:`planner.safety.adaptive.speed_scale`); None when the arm must hold."""
         assert self.separation is not None
         scale = adaptive.speed_scale(self.robot, view, self.q, (q_next - self.q) / dt, self.separation, dt)
         if scale < self.o.adaptive.min_speed_scale:

@@ -12,8 +12,8 @@ brute-force FCL loop over all candidates). It does it fast:
 
 - RMSE and the first ``batch`` ranks in one compiled pass over all C candidates (C reaches
   ~15,000 on the 4 deg database); the rest of the ranking is bucketed and sorted a bucket at
-  a time only when the walk gets there (:mod:`planner.ranking`);
-- the walk down the ranking is one compiled loop (:mod:`planner.screening`): angles moved
+  a time only when the walk gets there (:mod:`planner.omrm.ranking`);
+- the walk down the ranking is one compiled loop (:mod:`planner.omrm.screening`): angles moved
   near the current configuration, FK, and the conservative layer (a) of
   :mod:`planner.collision`, the last colliding pair tried first. Candidates it proves
   colliding (an attained distance 2 mm below d_s for boxes and cylinders, 10 um for
@@ -91,7 +91,7 @@ Modules: :mod:`~planner.omrm.options` (options, result), :mod:`~planner.omrm.com
 from __future__ import annotations
 
 # re-exported: the fallback planner and the tests use them
-from planner.ranking import _adjust_rows, _next_batch, _rmse_kernel, select_next
+from planner.omrm.ranking import _adjust_rows, _next_batch, _rmse_kernel, select_next
 from planner.refine import refine_configuration
 
 from .common import _as_target as _as_target

@@ -10,7 +10,7 @@ import numpy as np
 
 from planner.collision import FclChecker, ObstacleSet
 from planner.obstacles import Obstacle
-from planner.ranking import _adjust_rows, _rmse_kernel
+from planner.omrm.ranking import _adjust_rows, _rmse_kernel
 
 from .common import _prepare, _result, _timings, _verify_start, default_checker
 from .options import CandidateSource, OMRMOptions, OMRMResult

@@ -25,8 +25,8 @@ from planner.collision import (
     free_config,
 )
 from planner.obstacles import Obstacle
+from planner.omrm.screening import Screener
 from planner.refine import refine_clear
-from planner.screening import Screener
 
 from .common import _prepare, _result, _timings, _transition_safety, _verify_start, default_checker
 from .options import _DEFAULT_OPTIONS, CLOSE_GOAL_M, PRECISION_M, CandidateSource, OMRMOptions, OMRMResult

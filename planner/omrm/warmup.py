@@ -29,9 +29,9 @@ from planner.collision import (
 )
 from planner.kinematics import tool_position
 from planner.obstacles import make_obstacle
-from planner.ranking import select_next
+from planner.omrm.ranking import select_next
+from planner.omrm.screening import Screener
 from planner.refine import refine_clear, refine_configuration
-from planner.screening import Screener
 
 from .literal import reconfigure_literal
 from .options import CandidateSource, OMRMOptions
@@ -43,13 +43,13 @@ from .search import reconfigure
 KERNELS = (
     ("planner.database.query", "_query_kernel"),
     ("planner.database.query", "_joints_kernel"),
-    ("planner.ranking", "_rmse_compact_top"),
-    ("planner.ranking", "_rmse_kernel"),
-    ("planner.ranking", "_adjust_rows"),
-    ("planner.ranking", "_bucket_kernel"),
-    ("planner.ranking", "_next_batch"),
-    ("planner.ranking", "_select_large"),
-    ("planner.screening", "_screen_kernel"),
+    ("planner.omrm.ranking", "_rmse_compact_top"),
+    ("planner.omrm.ranking", "_rmse_kernel"),
+    ("planner.omrm.ranking", "_adjust_rows"),
+    ("planner.omrm.ranking", "_bucket_kernel"),
+    ("planner.omrm.ranking", "_next_batch"),
+    ("planner.omrm.ranking", "_select_large"),
+    ("planner.omrm.screening", "_screen_kernel"),
     ("planner.collision.bounds", "_state_kernel"),
     ("planner.collision.bounds", "_classify_config_kernel"),
     ("planner.collision.bounds", "_classify_kernel"),

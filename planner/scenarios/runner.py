@@ -12,10 +12,10 @@ from planner.astar import GridSpec
 from planner.database import ConfigurationDatabase, ensure_database
 from planner.hybrid import HybridOptions, HybridPlanner, PlanResult
 from planner.robot import load_robot
+from planner.safety.separation import params_from_robot
 from planner.scenarios import load_scenario
 from planner.scenarios.schema import Scenario
 from planner.scenarios.verify import separation_check, verify_trajectory
-from planner.separation import params_from_robot
 
 
 def planner_for(

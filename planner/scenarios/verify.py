@@ -138,7 +138,7 @@ class SeparationCheck:
     safety distance. A stationary arm violates nothing: holding is the protective stop the
     standard asks for. S_p is ``S_static + v_r T_r + min(v_r T_s / 2, S_s_max)`` with
     ``S_static = max(v_h (T_r + T_s) + C + Z_d + Z_r, floor)`` (the planner's approach speed
-    ``v_h`` of the person, :func:`planner.separation.separation_margins` at rest) and the
+    ``v_h`` of the person, :func:`planner.safety.separation.separation_margins` at rest) and the
     robot's part computed here from the executed trajectory, not from the planner's formula:
 
     - ``violations``: ``v_r`` is the *directed* speed towards the person (ISO/TS 15066 clause
@@ -192,7 +192,7 @@ def separation_check(
     max_step_m: float = 0.005,
 ) -> SeparationCheck:
     """Check every moving tick of ``q`` (T, 6) at ``times`` (T,) against S_p (see the class)."""
-    from planner.separation import separation_margins
+    from planner.safety.separation import separation_margins
 
     cylinders = _urdf_cylinders(robot)
     links = [fcl.CollisionObject(fcl.Cylinder(r, ln), fcl.Transform()) for _, _, r, ln in cylinders]

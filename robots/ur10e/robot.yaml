@@ -30,9 +30,12 @@ self_collision_skip:
 # For UR arms det J = a2 a3 sin(q3) sin(q5) (a2 cos q2 + a3 cos(q2+q3) + d5 sin(q2+q3+q4)),
 # so the threshold bounds the elbow (q3), wrist (q5) and shoulder (wrist over the base axis) terms together.
 singularity_det_min_m3: 0.004
+# The start/rest pose [deg]: elbow up, tool pointing down, facing +x (the tool above the
+# table in front of the base). Service and planner start here unless told otherwise.
+home_q_deg: [180, -90, 90, -90, -90, 0]
 # Joint speed limit used by the online controller [rad/s] (UR10e max is 3.14; collaborative default lower).
 max_joint_speed_rad_s: 1.0
-# Speed and separation monitoring, ISO/TS 15066:2016 clause 5.5.4 (planner/separation.py):
+# Speed and separation monitoring, ISO/TS 15066:2016 clause 5.5.4 (planner/safety/separation.py):
 # S_p = v_h (T_r + T_s) + v_r T_r + min(v_r T_s / 2, max stopping distance) + C + Z_d + Z_r,
 # floored at min_distance_m. Conservative round values for a planning study: CHECK THEM against
 # this arm's own user manual (stopping time and distance appendix, for its payload, speed and

@@ -1,0 +1,71 @@
+"""What the hybrid planner reports: the one event type, a control tick's result, a whole run's result.
+
+:class:`Event` is the one event type of the project: the planner emits it, the service keeps
+and streams it, the viewer shows it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+EVENT_KINDS = (
+    "replan", "reconfigure", "return", "fallback", "hold", "resume", "slow", "goal_reached", "failed",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something the planner decided, with when [s] and how long it took [ms]."""
+
+    kind: str
+    t: float
+    step: int
+    detail: str = ""
+    time_ms: float = 0.0
+    data: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {
+            "kind": self.kind,
+            "t": self.t,
+            "step": self.step,
+            "detail": self.detail,
+            "time_ms": self.time_ms,
+        }
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """One control tick: the commanded configuration and what happened."""
+
+    q: np.ndarray  # (6,) [rad] commanded at the end of the tick
+    tool: np.ndarray  # (3,) [m]
+    state: str  # running | holding | goal_reached | failed
+    events: tuple[Event, ...]
+    waypoint: np.ndarray | None  # (3,) the current target waypoint x_k [m]
+    clearance: float  # conservative lower bound on the body-obstacle distance [m]
+    speed_scale: float = 1.0  # fraction of the nominal motion commanded this tick (adaptive mode)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A whole run: the executed joint trajectory and its events."""
+
+    times: np.ndarray  # (T,) [s]
+    q: np.ndarray  # (T, 6) [rad]
+    tool: np.ndarray  # (T, 3) [m]
+    events: tuple[Event, ...]
+    reached_goal: bool
+    final_state: str
+    astar_ms: np.ndarray  # (R,) A* times [ms]
+    omrm_ms: np.ndarray  # (O,) OMRM times [ms]
+    tracking_error: np.ndarray  # (S,) |F(theta_k) - x_k| at each reached waypoint [m]
+    waypoints: np.ndarray  # (W, 3) the last A* path [m]
+    slowed_ticks: int = 0  # ticks whose motion the adaptive mode's speed limit scaled down
+    reconfigurations_avoided: int = 0  # single-threshold triggers the adaptive mode's band absorbed
+    returns_deferred: int = 0  # waypoints where the nominal solution was free but inside the band
+
+    def count(self, kind: str) -> int:
+        return sum(1 for e in self.events if e.kind == kind)

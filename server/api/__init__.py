@@ -1,0 +1,1 @@
+"""The HTTP and WebSocket surface: routes, request/response schemas, middleware, the WebSocket protocol."""

@@ -1,0 +1,38 @@
+from fastapi import APIRouter
+
+from server.api.schemas import ControlStats, HealthResponse
+from server.deps import Authorized, ControlDep, RuntimeDep
+
+router = APIRouter(tags=["service"])
+
+
+@router.get("/health")
+async def health(rt: RuntimeDep) -> HealthResponse:
+    """Liveness and a summary: robot, database, world version, obstacle feed age.
+
+    Answered in the event loop (no worker thread): it only reads snapshots, so a liveness probe
+    does not queue behind the thread pool under load."""
+    snap = rt.world.snapshot()
+    return HealthResponse(
+        status="ok",
+        robot=rt.robot.name,
+        database=rt.database_summary(),
+        world_version=snap.version,
+        feed_age_s=snap.feed_age(),
+        feed_stale=rt.control.feed_stale,
+        viewer_port=rt.viewer.port if rt.viewer is not None else None,
+    )
+
+
+@router.get("/stats")
+def stats(control: ControlDep) -> ControlStats:
+    """Control loop: tick compute time and decision latency (a world version's arrival to the
+    end of the first tick that planned with it) over the recent window [ms]."""
+    return ControlStats(**control.stats())
+
+
+@router.delete("/stats", dependencies=[Authorized])
+def reset_stats(control: ControlDep) -> ControlStats:
+    """Clear the recent windows (tick count stays); returns the emptied statistics."""
+    control.reset_stats()
+    return ControlStats(**control.stats())

@@ -1,0 +1,194 @@
+"""One-shot planning: A* (``/path``), OMRM (``/reconfigure``) and the batch hybrid plan (``/plan``).
+
+The planning runs in worker threads, so a slow plan never blocks the event loop (the feed and
+``/ws/state`` keep going), but few at a time (:func:`offload`): ``/path`` and ``/reconfigure``
+in the runtime's ``planning_pool`` (``settings.planning_workers`` threads, default 1, paced to
+``settings.planning_duty`` of the wall time when its jobs run back to back: ``server.live.pacing``),
+``/plan`` in its ``batch_pool`` (``settings.batch_workers``, default 1), so that a plan of
+seconds never holds up the millisecond requests. The planner holds the interpreter lock, so more
+planning threads add no throughput, only contention with the control loop's thread (20
+concurrent clients on 40 pool threads pushed the control period's p99 from 20 to ~100 ms; 2
+planning threads instead of 1, one run each: 65 instead of 43 ms, for the same requests/s).
+Requests beyond that wait in the pool's queue, holding nothing; one whose client left before
+its turn is dropped from the queue (the awaiting coroutine's cancellation cancels the queued
+job). The hop is ``loop.run_in_executor`` rather than ``anyio.to_thread`` with a capacity
+limiter, which was ~15 % of the event loop's samples under the reliability bench's load
+(py-spy). Request obstacles apply to that request only; without them the live world is used as
+one snapshot.
+
+The handlers return their response model already serialised (:func:`_json`): FastAPI would
+otherwise validate the returned model a second time, in a second thread-pool hop (~0.2 ms of a
+~1 ms ``/reconfigure``). ``response_model`` keeps the documented schema. They take the one
+``RuntimeDep`` and pick the planner, world and settings from it: FastAPI solves every
+dependency on every request (``solve_dependencies`` was ~10 % of the event loop's samples).
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+from concurrent.futures import Executor
+from dataclasses import replace
+from functools import partial
+
+import numpy as np
+from fastapi import APIRouter, Response
+from pydantic import BaseModel
+
+from planner import HybridPlanner, NoCollisionFreeCandidate, PlanResult, UnreachableTarget
+from server.api.schemas import (
+    JointChange,
+    PathRequest,
+    PathResponse,
+    PlanEvent,
+    PlanRequest,
+    PlanResponse,
+    ReconfigureRequest,
+    ReconfigureResponse,
+    TimingSummary,
+)
+from server.deps import RuntimeDep
+from server.live.planning import check_goal, check_joint_limits, check_start, options_for, request_world
+from server.live.state import RobotState
+from server.live.world import World
+from server.settings import Settings
+
+router = APIRouter(tags=["planning"])
+
+
+def _json(model: BaseModel) -> Response:
+    return Response(model.model_dump_json(), media_type="application/json")
+
+
+async def offload(pool: Executor, fn: Callable[[], Response]) -> Response:
+    """Run ``fn`` in one of ``pool``'s threads (queued when all are busy)."""
+    return await asyncio.get_running_loop().run_in_executor(pool, fn)
+
+
+def _timing(values: np.ndarray) -> TimingSummary:
+    if len(values) == 0:
+        return TimingSummary(count=0)
+    return TimingSummary(count=len(values), median=float(np.median(values)), max=float(np.max(values)))
+
+
+@router.post("/path", response_model=PathResponse)
+async def plan_path(body: PathRequest, rt: RuntimeDep) -> Response:
+    """A* tool path from ``start`` to ``goal`` around the (inflated) obstacles.
+
+    422 when start or goal lies outside the grid or inside an inflated obstacle; 409 when no path exists.
+    """
+    return await offload(rt.planning_pool, partial(_path, body, rt.planner, rt.world))
+
+
+def _path(body: PathRequest, planner: HybridPlanner, world: World) -> Response:
+    obstacles, version = request_world(body.obstacles, world)
+    options = options_for(
+        planner.options,
+        safety_distance=body.safety_distance,
+        ee_clearance=body.ee_clearance,
+        shortcut=body.shortcut,
+    )
+    res = planner.path(np.array(body.start), np.array(body.goal), obstacles, options)
+    out = PathResponse(
+        waypoints=res.waypoints.tolist(),
+        cells=len(res.cells),
+        length_m=res.length_m,
+        time_ms=res.time_ms,
+        expanded=res.expanded,
+        inflation_m=planner.inflation(options),
+        world_version=version,
+    )
+    return _json(out)
+
+
+@router.post("/reconfigure", response_model=ReconfigureResponse)
+async def reconfigure(body: ReconfigureRequest, rt: RuntimeDep) -> Response:
+    """OMRM: the free database configuration reaching ``position`` nearest to ``q`` (RMSE ranking).
+
+    422 when no stored configuration reaches the position; 409 with the reason when none is free.
+    """
+    return await offload(rt.planning_pool, partial(_reconfigure, body, rt.planner, rt.world))
+
+
+def _reconfigure(body: ReconfigureRequest, planner: HybridPlanner, world: World) -> Response:
+    q = check_joint_limits(planner, body.q)
+    obstacles, version = request_world(body.obstacles, world)
+    options = replace(
+        options_for(planner.options, safety_distance=body.safety_distance).omrm,
+        refine=body.refine,
+        transition_check=body.transition_check,
+    )
+    res = planner.reconfigure(q, np.array(body.position), obstacles, options)
+    if not res.ok or res.q is None:
+        if res.candidates == 0:
+            raise UnreachableTarget(f"position {body.position} m: {res.reason}")
+        raise NoCollisionFreeCandidate(
+            f"{res.reason} ({res.checked} of {res.candidates} candidates examined)"
+        )
+    out = ReconfigureResponse(
+        q=res.q.tolist(),
+        joint_change=JointChange(rmse_rad=res.joint_change_rmse, mean_abs_rad=res.joint_change_mean_abs),
+        position_error=res.position_error,
+        candidates=res.candidates,
+        checked=res.checked,
+        rank=res.rank,
+        refined=res.refined,
+        via=None if res.via is None else res.via.tolist(),
+        timings_ms=dict(res.timings_ms),
+        world_version=version,
+    )
+    return _json(out)
+
+
+def _subsample(result: PlanResult, max_samples: int) -> tuple[np.ndarray, bool]:
+    n = len(result.times)
+    if n <= max_samples:
+        return np.arange(n), False
+    idx = np.unique(np.linspace(0, n - 1, max_samples).round().astype(int))
+    return idx, True
+
+
+@router.post("/plan", response_model=PlanResponse)
+async def plan(body: PlanRequest, rt: RuntimeDep) -> Response:
+    """The batch hybrid plan from ``q_start`` (default: the arm's configuration) to ``goal``.
+
+    The world (the request's obstacles, or the live world at the time of the request) is held
+    static for the whole simulated run. 422: goal out of the grid, inside an inflated obstacle or
+    out of reach; 409: no path, or the start closer than the safety distance to an obstacle.
+    """
+    return await offload(rt.batch_pool, partial(_plan, body, rt.planner, rt.world, rt.state, rt.settings))
+
+
+def _plan(
+    body: PlanRequest, planner: HybridPlanner, world: World, state: RobotState, settings: Settings
+) -> Response:
+    if body.q_start is not None:
+        q0 = check_joint_limits(planner, body.q_start, "q_start")
+    else:
+        q0 = state.snapshot().q.copy()
+    obstacles, version = request_world(body.obstacles, world)
+    options = options_for(planner.options, safety_distance=body.safety_distance, mode=body.mode)
+    check_start(planner, q0, obstacles, options)
+    goal = np.array(body.goal)
+    check_goal(planner, q0, goal, obstacles, options)
+    result = planner.plan(
+        q0, goal, lambda t: obstacles, dt=body.dt, max_duration_s=body.max_duration_s, options=options
+    )
+    idx, subsampled = _subsample(result, body.max_samples or settings.max_plan_samples)
+    out = PlanResponse(
+        reached_goal=result.reached_goal,
+        final_state=result.final_state,
+        duration_s=float(result.times[-1]),
+        ticks=len(result.times) - 1,
+        subsampled=subsampled,
+        times=result.times[idx].tolist(),
+        q=result.q[idx].tolist(),
+        tool=result.tool[idx].tolist(),
+        waypoints=result.waypoints.tolist(),
+        events=[PlanEvent(**e.to_dict()) for e in result.events],
+        astar_ms=_timing(result.astar_ms),
+        omrm_ms=_timing(result.omrm_ms),
+        max_tracking_error_m=float(np.max(result.tracking_error)) if len(result.tracking_error) else None,
+        world_version=version,
+    )
+    return _json(out)

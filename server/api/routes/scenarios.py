@@ -1,0 +1,54 @@
+"""The shipped scenarios, and their server-side replay into the live world (``/replay``)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from planner import list_scenarios, load_scenario
+from server.api.schemas import ReplayPublic, ReplayRequest, ScenarioPublic
+from server.deps import Authorized, ReplayDep
+
+router = APIRouter(tags=["scenarios"])
+
+
+@router.get("/scenarios")
+def scenarios() -> list[ScenarioPublic]:
+    """Every shipped scenario: goal, start, duration and obstacle ids."""
+    out = []
+    for name, summary in list_scenarios():
+        sc = load_scenario(name)
+        out.append(
+            ScenarioPublic(
+                name=name,
+                description=summary,
+                goal=list(sc.goal),
+                start_q=None if sc.start_q is None else list(sc.start_q),
+                start_position=None if sc.start_position is None else list(sc.start_position),
+                duration_s=sc.last_event_s(),
+                obstacles=[o.id for o in sc.obstacles],
+            )
+        )
+    return out
+
+
+@router.get("/replay")
+def replay_status(replay: ReplayDep) -> ReplayPublic:
+    return ReplayPublic(**replay.status())
+
+
+@router.post("/replay", dependencies=[Authorized])
+def start_replay(body: ReplayRequest, replay: ReplayDep) -> ReplayPublic:
+    """Replay a shipped scenario's obstacles into the world through the feed's ingestion path.
+
+    Replaces a replay in progress; 422 for an unknown scenario (the message lists the shipped ones).
+    After the last event + 1 s the final scene keeps being sent (or the replay loops) until
+    ``DELETE /replay``; then the feed goes silent and the watchdog halts a running task.
+    """
+    replay.start(body.scenario, rate_hz=body.rate_hz, loop=body.loop)
+    return ReplayPublic(**replay.status())
+
+
+@router.delete("/replay", dependencies=[Authorized])
+def stop_replay(replay: ReplayDep) -> ReplayPublic:
+    replay.stop()
+    return ReplayPublic(**replay.status())

@@ -1,0 +1,48 @@
+"""The robot, forward kinematics and the health summary."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, Field
+
+from server.api.schemas.common import JointVector, Strict
+
+
+class RobotResponse(BaseModel):
+    name: str
+    joints: list[str]
+    lower: list[float] = Field(description="[rad]")
+    upper: list[float] = Field(description="[rad]")
+    velocity_limit: list[float] = Field(description="[rad/s]")
+    links: list[str] = Field(description="links carrying collision geometry")
+    tool_offset: float = Field(description="tool centre point distance from the flange [m]")
+    mounting_plane_z: float = Field(description="[m]")
+    kinematics_hash: str
+
+
+class FkRequest(Strict):
+    q: JointVector
+
+
+class FramePose(BaseModel):
+    position: list[float] = Field(description="[m], base frame")
+    wxyz: list[float]
+
+
+class FkResponse(BaseModel):
+    tool_position: list[float] = Field(description="tool centre point [m], base frame")
+    tool_orientation: list[float] = Field(description="tool frame wxyz")
+    frames: dict[str, FramePose] = Field(
+        description="base_T_link per frame name (base, then each joint's child)"
+    )
+
+
+class HealthResponse(BaseModel):
+    status: Literal["ok"]
+    robot: str
+    database: dict | None = Field(description="database summary (header and sizes); null when none is loaded")
+    world_version: int
+    feed_age_s: float | None
+    feed_stale: bool
+    viewer_port: int | None = Field(description="port of the 3D viewer; null when it is off")

@@ -1,0 +1,1 @@
+"""Clients of the service that ship with it (the obstacle feed replayer)."""

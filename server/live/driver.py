@@ -1,0 +1,95 @@
+"""The arm the control loop drives: a :class:`Driver` protocol and a simulated arm.
+
+A real UR5e driver (RTDE, ROS) implements the same three methods; the control loop never
+knows which one it has.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from typing import Protocol
+
+import numpy as np
+
+from planner import InvalidInput, RobotModel
+from server.live.state import HOME_Q
+
+
+class Driver(Protocol):
+    def read(self) -> np.ndarray:
+        """Measured joint angles (n,) [rad]."""
+        ...
+
+    def command(self, q_target: np.ndarray) -> None:
+        """Move toward the joint position target (n,) [rad] (the driver limits the speed)."""
+        ...
+
+    def halt(self) -> None:
+        """Stop where the arm is now."""
+        ...
+
+
+class SimulatedArm:
+    """A perfect position-controlled arm: each joint moves toward its target at ``speed`` [rad/s]."""
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        q0: object = HOME_Q,
+        *,
+        speed: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ):
+        self._robot = robot
+        self._lock = threading.Lock()
+        self._clock = clock
+        self._q = np.array(q0, dtype=np.float64)
+        self._target = self._q.copy()
+        self._speed = float(robot.max_joint_speed if speed is None else speed)
+        self._t = clock()
+
+    def _advance(self) -> None:
+        now = self._clock()
+        step = self._speed * max(0.0, now - self._t)
+        self._t = now
+        self._q += np.clip(self._target - self._q, -step, step)
+
+    def read(self) -> np.ndarray:
+        with self._lock:
+            self._advance()
+            return self._q.copy()
+
+    def command(self, q_target: np.ndarray) -> None:
+        target = np.asarray(q_target, dtype=np.float64)
+        r = self._robot
+        if target.shape != (r.n_joints,) or not np.all(np.isfinite(target)):
+            raise InvalidInput(f"joint target must be {r.n_joints} finite angles [rad]; got {target!r}")
+        if np.any(target < r.lower) or np.any(target > r.upper):
+            raise InvalidInput(f"joint target {target.tolist()} is outside the joint limits")
+        with self._lock:
+            self._advance()
+            self._target = target.copy()
+
+    def halt(self) -> None:
+        with self._lock:
+            self._advance()
+            self._target = self._q.copy()
+
+    def reset(self, q: object) -> None:
+        """Put the simulated arm at ``q`` (n,) [rad] at once, holding there (simulation only).
+
+        Raises:
+            InvalidInput: wrong length, non-finite or outside the joint limits.
+        """
+        target = np.asarray(q, dtype=np.float64)
+        r = self._robot
+        if target.shape != (r.n_joints,) or not np.all(np.isfinite(target)):
+            raise InvalidInput(f"joint angles must be {r.n_joints} finite angles [rad]; got {target!r}")
+        if np.any(target < r.lower) or np.any(target > r.upper):
+            raise InvalidInput(f"joint angles {target.tolist()} are outside the joint limits")
+        with self._lock:
+            self._t = self._clock()
+            self._q = target.copy()
+            self._target = target.copy()
