@@ -34,7 +34,6 @@ from server.errors import error_body
 from server.live.control import ControlLoop
 from server.live.driver import Driver, SimulatedArm
 from server.live.pacing import PacedThreadPool
-from server.live.planning import warm_up
 from server.live.replay import ScenarioReplay
 from server.live.state import OperatorInputs, RobotState
 from server.live.tasks import TaskConflict, TaskManager
@@ -131,7 +130,7 @@ def open_runtime(
         database = ensure_database(robot, settings.db_step_deg, settings.db_cell_m, progress=True)
     planner = HybridPlanner(robot, database, grid_from(settings))
     if settings.warm_up:
-        log.info("planner warm-up took %.2f s", warm_up(planner))
+        log.info("planner warm-up took %.2f s", planner.warm_up())
     world = World()
     state = RobotState(robot)
     operator = OperatorInputs(settings.safety_distance_m)

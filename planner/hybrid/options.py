@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -65,3 +65,30 @@ class HybridOptions:
                 raise InvalidInput(f"{name} must be > 0, got {v}")
         if self.replan_every < 1 or self.ik_iterations < 1:
             raise InvalidInput("replan_every and ik_iterations must be >= 1")
+
+    def with_request(
+        self,
+        *,
+        safety_distance: float | None = None,
+        ee_clearance: float | None = None,
+        shortcut: bool | None = None,
+        max_joint_speed: float | None = None,
+        max_tool_speed: float | None = None,
+        mode: str | None = None,
+    ) -> HybridOptions:
+        """These options with a request's fields replaced (``None``: keep); the safety distance
+        applies to A*, the checks and OMRM alike."""
+        changes: dict[str, object] = {}
+        if safety_distance is not None:
+            changes["safety_distance"] = float(safety_distance)
+            changes["omrm"] = replace(self.omrm, safety_distance=float(safety_distance))
+        for name, value in (
+            ("ee_clearance", ee_clearance),
+            ("shortcut", shortcut),
+            ("max_joint_speed", max_joint_speed),
+            ("max_tool_speed", max_tool_speed),
+            ("mode", mode),
+        ):
+            if value is not None:
+                changes[name] = value
+        return replace(self, **changes) if changes else self  # type: ignore[arg-type]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 
@@ -11,13 +13,19 @@ from planner import astar, omrm
 from planner import kinematics as K
 from planner.astar import GridSpec, PathResult
 from planner.database import ConfigurationDatabase
-from planner.errors import InvalidInput, PlannerError
-from planner.obstacles import Obstacle
+from planner.errors import InvalidInput, PlannerError, UnreachableTarget
+from planner.obstacles import Obstacle, make_obstacle
 from planner.robot import RobotModel
 
 from .options import HybridOptions
 from .results import PlanResult
 from .session import Session
+
+log = logging.getLogger(__name__)
+
+# The paper's simulation set-up (paper-sim-1): a start, a goal and a box that forces a reconfiguration.
+WARM_UP_Q = np.array([3.088992, -1.761026, 1.896187, -1.729074, -1.612932, 0.0])
+WARM_UP_GOAL = np.array([0.45, 0.25, 0.25])
 
 
 class HybridPlanner:
@@ -85,6 +93,81 @@ class HybridPlanner:
                 f"no free configuration reaches the start position {np.round(position, 4).tolist()}: {res.reason}"
             )
         return res.q
+
+    # --- checks of a request before a task or a plan starts ---------------------------------
+    def check_joint_limits(self, q: object, name: str = "q") -> np.ndarray:
+        """``q`` (6,) [rad] as an array, checked against the joint limits.
+
+        Raises:
+            InvalidInput: not 6 finite angles, or a joint outside its limits (the message names it and its range).
+        """
+        r = self.robot
+        arr = np.asarray(q, dtype=np.float64).reshape(-1)
+        if arr.shape != (r.n_joints,) or not np.all(np.isfinite(arr)):
+            raise InvalidInput(f"{name} must be {r.n_joints} finite joint angles [rad]; got {arr.tolist()}")
+        outside = np.flatnonzero((arr < r.lower) | (arr > r.upper))
+        if outside.size:
+            i = int(outside[0])
+            raise InvalidInput(
+                f"{name}[{i}] = {arr[i]} rad is outside [{r.lower[i]:.4f}, {r.upper[i]:.4f}] rad"
+            )
+        return arr
+
+    def check_reachable(self, position: np.ndarray, name: str = "goal") -> None:
+        """Raise :class:`UnreachableTarget` when no stored configuration reaches ``position`` (3,) [m]."""
+        candidates = self.database.query(position)
+        if len(candidates) == 0:
+            raise UnreachableTarget(
+                f"{name} {np.round(position, 4).tolist()} m is out of the robot's reach: {candidates.reason}"
+            )
+
+    def check_goal(
+        self,
+        start_q: np.ndarray,
+        goal: np.ndarray,
+        obstacles: Sequence[Obstacle],
+        options: HybridOptions | None = None,
+    ) -> PathResult:
+        """The A* path from ``start_q``'s (6,) [rad] tool position to ``goal`` (3,) [m] now, then the reach check.
+
+        Raises:
+            OutsideGrid (also: the goal lies inside an inflated obstacle), NoPath, UnreachableTarget.
+        """
+        start = K.tool_position(self.robot, start_q)[0]
+        path = self.path(start, goal, obstacles, options)
+        self.check_reachable(goal)
+        return path
+
+    def check_start(
+        self, q: np.ndarray, obstacles: Sequence[Obstacle], options: HybridOptions | None = None
+    ) -> None:
+        """Raise :class:`~planner.StartInCollision` when ``q`` (6,) [rad] is closer than the safety distance to an obstacle.
+
+        Uses OMRM's start verification (``verify_start``), the one whole-body check of a start.
+        """
+        if not obstacles:
+            return
+        o = options or self.options
+        check = omrm.OMRMOptions(
+            safety_distance=o.safety_distance, verify_start=True, refine=False, transition_check=False
+        )
+        self.reconfigure(q, K.tool_position(self.robot, q)[0], obstacles, check)
+
+    def warm_up(self, max_duration_s: float = 0.6) -> float:
+        """Run a short plan (A*, the eq. 5 step, motion checks, OMRM) once; returns its wall time [s].
+
+        Every compiled kernel a control tick can reach is loaded afterwards. Failures are
+        logged, never raised: a cold planner is slower, not wrong.
+        """
+        t0 = time.perf_counter()
+        box = [make_obstacle("warm-up-box", "box", [0.45, 0.25, 0.4], size=[0.3, 0.1, 0.1])]
+        try:
+            omrm.warm_up(self.database)
+            self.reconfigure(WARM_UP_Q, WARM_UP_GOAL, box)
+            self.plan(WARM_UP_Q, WARM_UP_GOAL, lambda t: box, max_duration_s=max_duration_s)
+        except PlannerError as exc:  # e.g. a robot or grid this set-up does not fit
+            log.info("planner warm-up skipped: %s", exc)
+        return time.perf_counter() - t0
 
     # --- online and batch planning ---------------------------------------------------------
     def session(

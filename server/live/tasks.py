@@ -31,7 +31,6 @@ import numpy as np
 from planner import Event, HybridOptions, HybridPlanner, Session, StepResult, tool_position
 from server.live.control import ControlLoop
 from server.live.driver import Driver
-from server.live.planning import check_goal, check_joint_limits, check_start, options_for
 from server.live.state import OperatorInputs, RobotState, TaskState
 from server.live.world import World, WorldSnapshot
 
@@ -357,8 +356,7 @@ class TaskManager:
         """
         g = np.asarray(goal, dtype=np.float64).reshape(3)
         safety = self.operator.safety_distance_m if safety_distance is None else safety_distance
-        options = options_for(
-            self.planner.options,
+        options = self.planner.options.with_request(
             safety_distance=safety,
             max_joint_speed=max_joint_speed,
             max_tool_speed=max_tool_speed,
@@ -368,15 +366,15 @@ class TaskManager:
             if self.active is not None:
                 raise TaskConflict(self.active.id)
             q_now = self.driver.read()
-            q0 = q_now if q_start is None else check_joint_limits(self.planner, q_start, "q_start")
+            q0 = q_now if q_start is None else self.planner.check_joint_limits(q_start, "q_start")
             teleport = q_start is not None and not np.allclose(q0, q_now, atol=1e-9)
             if teleport and not hasattr(self.driver, "reset"):
                 if np.max(np.abs(q0 - q_now)) > START_TOLERANCE_RAD:
                     raise StartMismatch(q_now, q0)
                 teleport = False
             obstacles = self.world.snapshot().obstacles
-            check_start(self.planner, q0, obstacles, options)
-            check_goal(self.planner, q0, g, obstacles, options)
+            self.planner.check_start(q0, obstacles, options)
+            self.planner.check_goal(q0, g, obstacles, options)
             if teleport:
                 self.control.set_controller(None)
                 self.driver.reset(q0)  # type: ignore[attr-defined]

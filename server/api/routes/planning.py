@@ -48,7 +48,7 @@ from server.api.schemas import (
     TimingSummary,
 )
 from server.deps import RuntimeDep
-from server.live.planning import check_goal, check_joint_limits, check_start, options_for, request_world
+from server.live.planning import request_world
 from server.live.state import RobotState
 from server.live.world import World
 from server.settings import Settings
@@ -82,8 +82,7 @@ async def plan_path(body: PathRequest, rt: RuntimeDep) -> Response:
 
 def _path(body: PathRequest, planner: HybridPlanner, world: World) -> Response:
     obstacles, version = request_world(body.obstacles, world)
-    options = options_for(
-        planner.options,
+    options = planner.options.with_request(
         safety_distance=body.safety_distance,
         ee_clearance=body.ee_clearance,
         shortcut=body.shortcut,
@@ -111,10 +110,10 @@ async def reconfigure(body: ReconfigureRequest, rt: RuntimeDep) -> Response:
 
 
 def _reconfigure(body: ReconfigureRequest, planner: HybridPlanner, world: World) -> Response:
-    q = check_joint_limits(planner, body.q)
+    q = planner.check_joint_limits(body.q)
     obstacles, version = request_world(body.obstacles, world)
     options = replace(
-        options_for(planner.options, safety_distance=body.safety_distance).omrm,
+        planner.options.with_request(safety_distance=body.safety_distance).omrm,
         refine=body.refine,
         transition_check=body.transition_check,
     )
@@ -163,14 +162,14 @@ def _plan(
     body: PlanRequest, planner: HybridPlanner, world: World, state: RobotState, settings: Settings
 ) -> Response:
     if body.q_start is not None:
-        q0 = check_joint_limits(planner, body.q_start, "q_start")
+        q0 = planner.check_joint_limits(body.q_start, "q_start")
     else:
         q0 = state.snapshot().q.copy()
     obstacles, version = request_world(body.obstacles, world)
-    options = options_for(planner.options, safety_distance=body.safety_distance, mode=body.mode)
-    check_start(planner, q0, obstacles, options)
+    options = planner.options.with_request(safety_distance=body.safety_distance, mode=body.mode)
+    planner.check_start(q0, obstacles, options)
     goal = np.array(body.goal)
-    check_goal(planner, q0, goal, obstacles, options)
+    planner.check_goal(q0, goal, obstacles, options)
     result = planner.plan(
         q0, goal, lambda t: obstacles, dt=body.dt, max_duration_s=body.max_duration_s, options=options
     )
