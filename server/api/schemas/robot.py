@@ -18,6 +18,7 @@ class RobotResponse(BaseModel):
     links: list[str] = Field(description="links carrying collision geometry")
     tool_offset: float = Field(description="tool centre point distance from the flange [m]")
     mounting_plane_z: float = Field(description="[m]")
+    home_q: list[float] = Field(description="the start/rest pose [rad] (robot.yaml home_q_deg)")
     kinematics_hash: str
 
 
