@@ -36,7 +36,7 @@ from numba import njit
 
 from planner import database as D
 from planner import kinematics as K
-from planner.database.tables import _tool_point
+from planner.kinematics.factored import _tool_point
 from planner.robot import RobotModel, load_robot
 
 # The waypoints of the paper's table VI [m].

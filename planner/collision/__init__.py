@@ -62,6 +62,12 @@ Frames and units: base frame, metres, radians. ``q`` is (N, 6) [rad] (or (6,)); 
 :func:`planner.kinematics.capsule_segments`.
 """
 
+from planner.kinematics.capsules import _capsule_segment as _capsule_segment
+from planner.kinematics.capsules import _chain as _chain
+from planner.kinematics.capsules import _joint_step as _joint_step
+from planner.kinematics.capsules import _joint_step_cs as _joint_step_cs
+from planner.kinematics.capsules import forward, robot_arrays, segments
+
 from .bounds import (
     AMBIGUOUS,
     COLLIDING,
@@ -85,11 +91,6 @@ from .conservative import (
     self_collision,
 )
 from .fcl_checker import FclChecker, free_config
-from .fk import _capsule_segment as _capsule_segment
-from .fk import _chain as _chain
-from .fk import _joint_step as _joint_step
-from .fk import _joint_step_cs as _joint_step_cs
-from .fk import forward, robot_arrays, segments
 from .motion import FCL_SAMPLE_COST, MotionVerdict, check_motion, coarse_collides, motion_free, motion_samples
 from .obstacle_set import KIND_CODE, ObstacleSet, check_safety
 from .walk import UNFINISHED

@@ -22,8 +22,7 @@ from planner.geometry import (
     segment_convex_bounds,
     segment_segment,
 )
-
-from .fk import _place_segments
+from planner.kinematics.capsules import _place_segments
 
 FREE, COLLIDING, AMBIGUOUS = 0, 1, 2
 TOL_M = 1e-5  # [m] numerical slack of a FREE verdict

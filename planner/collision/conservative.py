@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from planner.errors import InvalidInput
+from planner.kinematics.capsules import robot_arrays, segments
 from planner.obstacles import Obstacle
 from planner.robot import RobotModel
 
@@ -28,7 +29,6 @@ from .bounds import (
     _self_kernel,
     _state_kernel,
 )
-from .fk import robot_arrays, segments
 from .obstacle_set import ObstacleSet, check_safety
 
 

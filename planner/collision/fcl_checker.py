@@ -15,12 +15,12 @@ import numpy as np
 from numba import njit
 
 from planner.errors import InvalidInput
+from planner.kinematics.capsules import _chain, _fast_configurations, robot_arrays
 from planner.obstacles import Obstacle
 from planner.robot import RobotModel
 
 from .bounds import COLLIDING, FREE
 from .conservative import classify_config
-from .fk import _chain, _fast_configurations, robot_arrays
 from .obstacle_set import ObstacleSet, check_safety
 
 _INF = math.inf

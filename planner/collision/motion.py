@@ -15,13 +15,13 @@ import numpy as np
 
 from planner.errors import InvalidInput
 from planner.kinematics import as_configurations
+from planner.kinematics.capsules import _fast_configurations, robot_arrays
 from planner.obstacles import Obstacle
 from planner.robot import RobotModel
 
 from .bounds import COLLIDING, FREE, HIT_MARGIN_M, TOL_M
 from .conservative import pairs_open
 from .fcl_checker import FclChecker
-from .fk import _fast_configurations, robot_arrays
 from .obstacle_set import ObstacleSet, check_safety
 from .walk import UNFINISHED, _coarse_kernel, _motion_kernel
 

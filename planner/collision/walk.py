@@ -14,9 +14,9 @@ import numpy as np
 from numba import njit
 
 from planner.geometry import segment_segment
+from planner.kinematics.capsules import _capsule_segment, _chain, _place_segments
 
 from .bounds import AMBIGUOUS, COLLIDING, FREE, _classify_hinted, _hit_margin, _pair_bounds, _pair_collides
-from .fk import _capsule_segment, _chain, _place_segments
 
 UNFINISHED = 3  # a budgeted motion walk stopped before deciding
 

@@ -19,9 +19,9 @@ configuration" means every stored (theta2..theta5) with its theta1.
 
 Modules, in data-flow order (each imports only from those above it):
 
-- :mod:`~planner.database.tables`: the joint grid and the factored theta1 = 0 kinematics tables;
 - :mod:`~planner.database.pruning`: build-time pruning (mounting plane, self-collision,
-  singularity) on those tables;
+  singularity) on the factored theta1 = 0 kinematics tables of
+  :mod:`planner.kinematics.factored` (the joint grid, :class:`SweepTables`; re-exported here);
 - :mod:`~planner.database.header`: defaults and :class:`DatabaseHeader`;
 - :mod:`~planner.database.fileformat`: the file's bytes (layout, checksums, memory map);
 - :mod:`~planner.database.query`: :class:`Candidates` and the compiled query kernel;
@@ -33,6 +33,8 @@ Frames and units: positions in the robot base frame [m], angles [rad] unless a n
 ``_deg``. Stored configurations are grid indices (uint8, one per joint 2..5):
 theta_j = -pi + index * eta.
 """
+
+from planner.kinematics.factored import SweepTables, grid_angles, grid_size, sweep_tables
 
 from .build import build_database
 from .core import ConfigurationDatabase
@@ -47,7 +49,6 @@ from .header import (
 from .pruning import PruneTables, prune_tables
 from .query import SEARCH_SLACK_M, Candidates
 from .storage import build_cli, data_dir, default_database_path, ensure_database, load_database
-from .tables import SweepTables, grid_angles, grid_size, sweep_tables
 
 __all__ = [
     "DEFAULT_CELL_M",

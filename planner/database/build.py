@@ -1,6 +1,6 @@
 """Building a database: sweep joints 2..5 on the grid, prune, and bin by (rho, z) sub-cell.
 
-The sweep runs on the factored tables (:mod:`planner.database.tables`): one compiled pass
+The sweep runs on the factored tables (:mod:`planner.kinematics.factored`): one compiled pass
 computes every configuration's sub-cell key (or -1 when a pruning rule drops it), then a
 parallel counting sort (per-block histograms, prefix sums, stable scatter) writes the kept
 configurations, grouped by sub-cell, as uint8 grid indices, next to their stored tool-point
@@ -18,12 +18,12 @@ import numpy as np
 from numba import njit, prange
 
 from planner.errors import InvalidInput
+from planner.kinematics.factored import _tool_point, sweep_tables
 from planner.robot import RobotModel, load_robot
 
 from .core import ConfigurationDatabase
 from .header import DEFAULT_CELL_M, DEFAULT_STEP_DEG, DEFAULT_SUBCELLS, PRUNE_RULES, DatabaseHeader
 from .pruning import _pruned_by, prune_tables
-from .tables import _tool_point, sweep_tables
 
 log = logging.getLogger(__name__)
 

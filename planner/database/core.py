@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from planner.errors import DatabaseError, InvalidInput
+from planner.kinematics.factored import SweepTables
 from planner.robot import RobotModel
 
 from .fileformat import write_file
@@ -29,7 +30,6 @@ from .query import (
     _joints_kernel,
     _query_kernel,
 )
-from .tables import SweepTables
 
 
 class ConfigurationDatabase:

@@ -1,6 +1,6 @@
 """Build-time pruning of the theta1 = 0 sweep: mounting plane, self-collision, singularity.
 
-Every rule is decided on the two factored tables of :mod:`planner.database.tables` (see the
+Every rule is decided on the two factored tables of :mod:`planner.kinematics.factored` (see the
 comment below for why that is exact); :func:`_pruned_by` is the compiled per-configuration
 test the build kernel calls. The sixth joint is held at 0 (the UR capsules on frame 6 lie on
 its axis).
@@ -15,9 +15,8 @@ from numba import njit, prange
 
 from planner.errors import InvalidInput
 from planner.geometry import point_segment, segment_segment
+from planner.kinematics.factored import SweepTables
 from planner.robot import RobotModel
-
-from .tables import SweepTables
 
 #
 # Why pruning the theta1 = 0 sweep is exact: every rule is invariant under theta1.

@@ -16,7 +16,7 @@ Deciding. Sub-cells whose every corner is within zeta - SEARCH_SLACK_M of the ta
 *inside*: all their configurations are kept, with no test (vectorised loops over contiguous
 memory). In the border sub-cells, d~ <= zeta - margin keeps, d~ > zeta + margin drops, and the
 rare configuration in between is decided exactly, from the factored tables
-(:func:`planner.database.tables._tool_point`), the way the build computed it. So the returned
+(:func:`planner.kinematics.factored._tool_point`), the way the build computed it. So the returned
 set is exactly {stored theta : d(theta) <= zeta} with d computed in float64 from the tables, and
 the reported errors are d~ (within ``margin`` of d; exact for those decided from the tables).
 """
@@ -34,7 +34,7 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from .tables import _tool_point
+from planner.kinematics.factored import _tool_point
 
 # Slack [m] added to the cell search of a query so that a configuration binned by the build
 # kernel is never missed because the query computed its (rho, z) a rounding error apart.

@@ -14,13 +14,13 @@ import os
 from pathlib import Path
 
 from planner.errors import DatabaseError, DatabaseMismatch
+from planner.kinematics.factored import SweepTables
 from planner.robot import RobotModel, load_robot
 
 from .build import _resolve_robot, build_database
 from .core import ConfigurationDatabase
 from .fileformat import map_arrays, open_file, verify_data
 from .header import DEFAULT_CELL_M, DEFAULT_STEP_DEG, PRUNE_RULES, DatabaseHeader
-from .tables import SweepTables
 
 log = logging.getLogger(__name__)
 

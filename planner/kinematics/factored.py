@@ -1,8 +1,9 @@
-"""The joint grid and the factored theta1 = 0 kinematics tables every database is built from.
+"""The joint grid and the factored theta1 = 0 forward kinematics every database is built from.
 
 With theta1 = 0, ``base_T_frame3`` depends only on (theta2, theta3) and the tool point in
-frame 3 only on (theta4, theta5): p = A[i23] @ b[i45] with two n^2-entry tables (8100 each at
-eta = 4 deg). The tables are kept in the database (they are tiny).
+frame 3 only on (theta4, theta5): p = A[i23] @ b[i45] with two n^2-entry tables. They are
+products of :func:`planner.kinematics.chain.joint_transforms`, the reference FK's joint
+transforms; :func:`_tool_point` evaluates one entry pair inside the compiled kernels.
 
 Frames and units: positions in the robot base frame [m], angles [rad] unless a name says
 ``_deg``. Grid values: theta_j = -pi + index * eta.
@@ -16,9 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from planner import kinematics as K
 from planner.errors import InvalidInput
 from planner.robot import RobotModel
+
+from . import chain as K
 
 
 def grid_size(step_deg: float) -> int:
@@ -109,6 +111,7 @@ def sweep_tables(robot: RobotModel, step_deg: float) -> SweepTables:
 
 @njit(cache=True, inline="always")
 def _tool_point(A, b, i23, i45):  # type: ignore[no-untyped-def]
+    """Tool point (x, y, z) [m] at theta1 = 0 of the table entries ``A[i23]`` (12,) and ``b[i45]`` (4,)."""
     bx, by, bz = b[i45, 0], b[i45, 1], b[i45, 2]
     px = A[i23, 0] * bx + A[i23, 1] * by + A[i23, 2] * bz + A[i23, 9]
     py = A[i23, 3] * bx + A[i23, 4] * by + A[i23, 5] * bz + A[i23, 10]
