@@ -11,6 +11,7 @@ from hypothesis.extra.numpy import arrays
 
 from planner import kinematics as K
 from planner.errors import InvalidInput
+from planner.kinematics import capsules, factored, motion
 
 joint_vectors = arrays(np.float64, (6,), elements=st.floats(-2 * np.pi, 2 * np.pi))
 
@@ -122,3 +123,58 @@ def test_capsules_follow_their_frames(ur5e, rng):
 def test_bad_configurations_are_rejected(ur5e, bad, word):
     with pytest.raises(InvalidInput, match=word):
         K.tool_position(ur5e, bad)
+
+
+# --- The fast variants against the reference ---------------------------------------------------
+
+
+def _within_limits(robot, rng, n):
+    return rng.uniform(robot.lower, robot.upper, (n, robot.n_joints))
+
+
+def test_compiled_capsule_fk_matches_the_reference(ur5e, rng):
+    Q = _within_limits(ur5e, rng, 500)
+    segs, tool, tool_z = capsules.forward(ur5e, Q)
+    T = K.tool_transform(ur5e, Q)
+    assert np.abs(segs - K.capsule_segments(ur5e, Q)).max() <= 1e-12
+    assert np.abs(tool - T[:, :3, 3]).max() <= 1e-12
+    assert np.abs(tool_z - T[:, :3, 2]).max() <= 1e-12
+    np.testing.assert_array_equal(capsules.segments(ur5e, Q), segs)
+
+
+def test_capsule_motion_matches_the_reference(ur5e, rng):
+    """End points against capsule_segments; velocities against the point Jacobians
+    ``sum_j dq_j z_j x (p - o_j)`` built from link_frames; the speed bound covers every end."""
+    for q, dq in zip(_within_limits(ur5e, rng, 100), rng.uniform(-3.0, 3.0, (100, 6)), strict=True):
+        ends, vels, bound = motion.capsule_motion(ur5e, q, dq)
+        segs = K.capsule_segments(ur5e, q)[0]  # (K, 2, 3)
+        assert np.abs(ends - np.concatenate([segs[:, 0], segs[:, 1]])).max() <= 1e-12
+        F = K.link_frames(ur5e, q)[0]
+        joint = F[:-1] @ ur5e.joint_origin  # joint j's frame before its rotation
+        z = np.einsum("jab,jb->ja", joint[:, :3, :3], ur5e.joint_axis)
+        o = joint[:, :3, 3]
+        frame = np.concatenate([ur5e.capsule_frame, ur5e.capsule_frame])
+        expected = np.stack(
+            [
+                sum((dq[j] * np.cross(z[j], p - o[j]) for j in range(f)), np.zeros(3))
+                for p, f in zip(ends, frame, strict=True)
+            ]
+        )
+        assert np.abs(vels - expected).max() <= 1e-12
+        assert bound >= np.linalg.norm(vels, axis=1).max()
+
+
+def test_factored_tables_match_the_reference(ur5e, rng):
+    t = factored.sweep_tables(ur5e, 4.0)
+    n, grid = t.n, factored.grid_angles(4.0)
+    i23, i45 = rng.integers(n * n, size=300), rng.integers(n * n, size=300)
+    q = np.zeros((300, 6))
+    q[:, 1], q[:, 2], q[:, 3], q[:, 4] = grid[i23 // n], grid[i23 % n], grid[i45 // n], grid[i45 % n]
+    F = K.link_frames(ur5e, q)
+    assert t.lower is not None and t.upper is not None
+    assert np.abs(t.lower[i23] - F[:, :4]).max() <= 1e-12
+    frame3_T = np.linalg.inv(F[:, 3])[:, None] @ F[:, 3:]  # frame3_T_frame_f, f = 3..6
+    assert np.abs(t.upper[i45] - frame3_T).max() <= 1e-12
+    p = K.tool_position(ur5e, q)
+    kernel = np.array([factored._tool_point(t.A, t.b, a, b) for a, b in zip(i23, i45, strict=True)])
+    assert np.abs(kernel - p).max() <= 1e-12
