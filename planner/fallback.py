@@ -9,8 +9,9 @@ space from theta_{k-1} to any of a few goal configurations reaching x_k.
   configurations, a validity callable and an optional motion check (behaviour passed in).
 - :func:`plan_to_target` builds those from the database and the collision model: goals are
   the database candidates for x_k that are free (layer (a), then FCL), nearest (by RMSE)
-  first; validity is the collision model with the safety distance; every segment of the
-  simplified path is verified with :func:`planner.collision.motion_free`.
+  first (:func:`planner.omrm.free_candidates`); validity is the collision model with the
+  safety distance; every segment of the simplified path is verified with
+  :func:`planner.collision.motion_free`.
 
 Failures are results, never exceptions: ``FallbackResult(ok=False, reason=...)``.
 Units: [rad], [m]; joint bounds are the robot's limits (+-2 pi for UR arms).
@@ -37,6 +38,7 @@ from planner.collision import (
 )
 from planner.errors import InvalidInput
 from planner.obstacles import Obstacle
+from planner.omrm import free_candidates
 
 Validity = Callable[[np.ndarray], bool]
 MotionCheck = Callable[[np.ndarray, np.ndarray], bool]
@@ -100,11 +102,54 @@ def plan_joint_path(
     Raises:
         InvalidInput: bad shapes, non-finite values or a non-positive time limit.
     """
-    from ompl import base as ob
-    from ompl import geometric as og
-    from ompl import util as ou
-
     t0 = time.perf_counter()
+    lo, hi, start, G = _joint_problem(q_start, goals, lower, upper, time_limit_s)
+
+    def valid(q: np.ndarray) -> bool:
+        return bool(np.all(q >= lo) and np.all(q <= hi)) and bool(is_valid(q))
+
+    if not valid(start):
+        return FallbackResult(
+            False, None, "the start configuration is invalid (collides or out of bounds)", _ms_since(t0)
+        )
+    good = [g for g in G if valid(g)]
+    if not good:
+        return FallbackResult(
+            False, None, f"none of the {len(G)} goal configurations is valid", _ms_since(t0)
+        )
+    rrt = _RRTConnect(lo, hi, start, good, valid, seed)
+    res_now = float(resolution)
+    attempt = 0
+    last_reason = "no path found"
+    deadline = t0 + float(time_limit_s)
+    while True:
+        budget = deadline - time.perf_counter()
+        if budget <= 1e-4:
+            break
+        attempt += 1
+        path = rrt.solve(res_now, budget, max(0.1 * float(time_limit_s), 1e-3) if simplify else None)
+        if path is None:
+            last_reason = f"RRT-Connect found no path within {time_limit_s * 1e3:.0f} ms"
+            break
+        bad = _failing_segment(path, motion_check)
+        if bad is None:
+            goal = path[-1].copy()
+            for arr in (path, goal):
+                arr.setflags(write=False)
+            return FallbackResult(True, path, None, _ms_since(t0), goal)
+        last_reason = f"segment {bad} of the planned path failed the motion check (attempt {attempt})"
+        res_now /= 4.0
+    return FallbackResult(False, None, last_reason, _ms_since(t0))
+
+
+def _ms_since(t0: float) -> float:
+    return (time.perf_counter() - t0) * 1e3
+
+
+def _joint_problem(
+    q_start: object, goals: object, lower: object, upper: object, time_limit_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Validated (lower (n,), upper (n,), start (n,), goals (G, n)) [rad]; InvalidInput otherwise."""
     lo = np.asarray(lower, dtype=np.float64).reshape(-1)
     hi = np.asarray(upper, dtype=np.float64).reshape(-1)
     n = lo.size
@@ -116,78 +161,76 @@ def plan_joint_path(
         raise InvalidInput(f"goals must be a finite (G, {n}) array with G >= 1; got shape {G.shape}")
     if not (math.isfinite(time_limit_s) and time_limit_s > 0.0):
         raise InvalidInput(f"time_limit_s must be a finite number > 0 [s], got {time_limit_s!r}")
+    return lo, hi, start, G
 
-    def elapsed() -> float:
-        return (time.perf_counter() - t0) * 1e3
 
-    def inside(q: np.ndarray) -> bool:
-        return bool(np.all(q >= lo) and np.all(q <= hi))
+def _failing_segment(path: np.ndarray, motion_check: MotionCheck | None) -> int | None:
+    """The first segment i (path[i] -> path[i + 1]) that fails ``motion_check``, or None."""
+    if motion_check is None:
+        return None
+    return next((i for i in range(len(path) - 1) if not motion_check(path[i], path[i + 1])), None)
 
-    def valid(q: np.ndarray) -> bool:
-        return inside(q) and bool(is_valid(q))
 
-    if not valid(start):
-        return FallbackResult(
-            False, None, "the start configuration is invalid (collides or out of bounds)", elapsed()
-        )
-    good = [g for g in G if valid(g)]
-    if not good:
-        return FallbackResult(False, None, f"none of the {len(G)} goal configurations is valid", elapsed())
+class _RRTConnect:
+    """OMPL's RRT-Connect in the box [min lower, max upper]^n from ``start`` to any of ``goals``.
 
-    ou.setLogLevel(ou.LogLevel.LOG_WARN)
-    if seed is not None:
-        ou.RNG.setSeed(int(seed))
-    space = ob.RealVectorStateSpace(n)
-    space.setBounds(float(lo.min()), float(hi.max()))
-    buf = np.empty(n)
+    One fresh ``SimpleSetup`` per :meth:`solve` (an attempt); the seed is set once, here.
+    """
 
-    def checker(state) -> bool:  # type: ignore[no-untyped-def]
-        for i in range(n):
-            buf[i] = state[i]
-        return valid(buf)
+    def __init__(
+        self,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        start: np.ndarray,
+        goals: list[np.ndarray],
+        valid: Validity,
+        seed: int | None,
+    ) -> None:
+        from ompl import base as ob
+        from ompl import util as ou
 
-    res_now = float(resolution)
-    attempt = 0
-    last_reason = "no path found"
-    deadline = t0 + float(time_limit_s)
-    while True:
-        budget = deadline - time.perf_counter()
-        if budget <= 1e-4:
-            break
-        attempt += 1
+        ou.setLogLevel(ou.LogLevel.LOG_WARN)
+        if seed is not None:
+            ou.RNG.setSeed(int(seed))
+        self.n = n = lo.size
+        self.space = ob.RealVectorStateSpace(n)
+        self.space.setBounds(float(lo.min()), float(hi.max()))
+        self.start, self.goals = start, goals
+        buf = np.empty(n)
+
+        def checker(state) -> bool:  # type: ignore[no-untyped-def]
+            for i in range(n):
+                buf[i] = state[i]
+            return valid(buf)
+
+        self.checker = checker
+
+    def solve(self, resolution: float, budget_s: float, simplify_s: float | None) -> np.ndarray | None:
+        """One attempt: the (M, n) [rad] path, simplified within ``simplify_s`` [s] unless None; None if none found."""
+        from ompl import base as ob
+        from ompl import geometric as og
+
+        n, space = self.n, self.space
         ss = og.SimpleSetup(space)
-        ss.setStateValidityChecker(checker)
+        ss.setStateValidityChecker(self.checker)
         si = ss.getSpaceInformation()
-        si.setStateValidityCheckingResolution(res_now)
+        si.setStateValidityCheckingResolution(resolution)
         s = space.allocState()
-        s[0:n] = start.tolist()
+        s[0:n] = self.start.tolist()
         goal_states = ob.GoalStates(si)
-        for g in good:
+        for g in self.goals:
             st = space.allocState()
             st[0:n] = g.tolist()
             goal_states.addState(st)
         ss.setStartState(s)
         ss.setGoal(goal_states)
         ss.setPlanner(og.RRTConnect(si))
-        ss.solve(budget)
+        ss.solve(budget_s)
         if not ss.haveExactSolutionPath():
-            last_reason = f"RRT-Connect found no path within {time_limit_s * 1e3:.0f} ms"
-            break
-        if simplify:
-            ss.simplifySolution(max(0.1 * float(time_limit_s), 1e-3))
-        path = np.array([[st[i] for i in range(n)] for st in ss.getSolutionPath().getStates()])
-        if motion_check is None:
-            bad = None
-        else:
-            bad = next((i for i in range(len(path) - 1) if not motion_check(path[i], path[i + 1])), None)
-        if bad is None:
-            goal = path[-1].copy()
-            for arr in (path, goal):
-                arr.setflags(write=False)
-            return FallbackResult(True, path, None, elapsed(), goal)
-        last_reason = f"segment {bad} of the planned path failed the motion check (attempt {attempt})"
-        res_now /= 4.0
-    return FallbackResult(False, None, last_reason, elapsed())
+            return None
+        if simplify_s is not None:
+            ss.simplifySolution(simplify_s)
+        return np.array([[st[i] for i in range(n)] for st in ss.getSolutionPath().getStates()])
 
 
 def _validity(robot, ob: ObstacleSet, d_s: float, checker: FclChecker) -> Validity:  # type: ignore[no-untyped-def]
@@ -219,68 +262,45 @@ def plan_to_target(
     """Plan a joint path from ``q_start`` (6,) [rad] to a configuration reaching ``target`` (3,) [m].
 
     Goals: up to ``n_goals`` database candidates for ``target`` that are collision-free, in
-    ascending RMSE from ``q_start`` (theta6 kept from it). The validity checker is the
-    collision model with safety distance ``safety`` [m]; every path segment is verified by
-    :func:`planner.collision.motion_free` with ``max_step_m``.
-    """
-    from planner import omrm
+    ascending RMSE from ``q_start`` (theta6 kept from it; :func:`planner.omrm.free_candidates`).
+    The validity checker is the collision model with safety distance ``safety`` [m]; every
+    path segment is verified by :func:`planner.collision.motion_free` with ``max_step_m``.
 
+    Raises:
+        InvalidInput: bad q_start, n_goals, target or safety. InvalidObstacle: a bad obstacle.
+    """
     t0 = time.perf_counter()
     robot = db.robot
     start = joint_vector("q_start", q_start, robot.n_joints)
-    x = omrm._as_target(target)
-    d_s = check_safety(safety)
     if not isinstance(n_goals, int) or n_goals < 1:
         raise InvalidInput(f"n_goals must be an integer >= 1, got {n_goals!r}")
-    ob = ObstacleSet.from_obstacles(obstacles)
     ch = checker if checker is not None else FclChecker(robot)
-    is_valid = _validity(robot, ob, d_s, ch)
-
-    cands = db.query(x)
-    if len(cands) == 0:
-        return FallbackResult(
-            False, None, f"no database candidates: {cands.reason}", (time.perf_counter() - t0) * 1e3
-        )
-    cq = np.ascontiguousarray(cands.q, dtype=np.float64)
-    rmse = omrm._rmse_kernel(cq, start, robot.lower, robot.upper)
-    goals: list[np.ndarray] = []
-    prev_key, prev_idx = -math.inf, -1
-    while len(goals) < n_goals:
-        batch = omrm._next_batch(rmse, prev_key, prev_idx, 64)
-        if batch.size == 0:
-            break
-        prev_key, prev_idx = float(rmse[batch[-1]]), int(batch[-1])
-        Qb = omrm._adjust_rows(cq, batch, start, robot.lower, robot.upper)
-        status = classify(robot, Qb, ob, d_s)
-        for j in np.flatnonzero(status != COLLIDING):
-            if ch.is_free(Qb[j], ob, d_s):
-                goals.append(Qb[j])
-                if len(goals) == n_goals:
-                    break
-    if not goals:
+    goals = free_candidates(db, start, target, obstacles, safety_distance=safety, limit=n_goals, checker=ch)
+    d_s, ob = check_safety(safety), ObstacleSet.from_obstacles(obstacles)  # validated just above
+    if goals.candidates == 0:
+        return FallbackResult(False, None, f"no database candidates: {goals.reason}", _ms_since(t0))
+    if len(goals) == 0:
         return FallbackResult(
             False,
             None,
-            f"no collision-free goal: all {len(cands)} database candidates for the target collide",
-            (time.perf_counter() - t0) * 1e3,
+            f"no collision-free goal: all {goals.candidates} database candidates for the target collide",
+            _ms_since(t0),
         )
     remaining = float(time_limit_s) - (time.perf_counter() - t0)
     if remaining <= 1e-4:
-        return FallbackResult(
-            False, None, "time budget spent choosing goals", (time.perf_counter() - t0) * 1e3
-        )
+        return FallbackResult(False, None, "time budget spent choosing goals", _ms_since(t0))
 
     def motion_check(a: np.ndarray, b: np.ndarray) -> bool:
         return motion_free(robot, a, b, ob, d_s, max_step_m, ch)[0]
 
     res = plan_joint_path(
         start,
-        np.stack(goals),
-        is_valid,
+        goals.q,
+        _validity(robot, ob, d_s, ch),
         lower=robot.lower,
         upper=robot.upper,
         time_limit_s=remaining,
         motion_check=motion_check,
         seed=seed,
     )
-    return FallbackResult(res.ok, res.path, res.reason, (time.perf_counter() - t0) * 1e3, res.goal)
+    return FallbackResult(res.ok, res.path, res.reason, _ms_since(t0), res.goal)

@@ -12,6 +12,7 @@ from planner import kinematics as K
 from planner import omrm as O
 from planner.errors import InvalidInput, InvalidObstacle, StartInCollision
 from planner.obstacles import make_obstacle
+from planner.omrm.ranking import _adjust_rows, _rmse_kernel
 
 X0 = np.array([0.42, 0.10, 0.26])
 
@@ -93,8 +94,8 @@ def test_rmse_kernel_matches_numpy(db, q_start, rng):
     cands = db.query(X0 + 0.05)
     q_cur = q_start + rng.uniform(-5, 5, 6)
     q_cur = np.clip(q_cur, -6.0, 6.0)
-    rmse = O._rmse_kernel(np.ascontiguousarray(cands.q), q_cur, db.robot.lower, db.robot.upper)
-    Q = O._adjust_rows(
+    rmse = _rmse_kernel(np.ascontiguousarray(cands.q), q_cur, db.robot.lower, db.robot.upper)
+    Q = _adjust_rows(
         np.ascontiguousarray(cands.q), np.arange(len(cands)), q_cur, db.robot.lower, db.robot.upper
     )
     assert np.all(Q >= db.robot.lower) and np.all(Q <= db.robot.upper)
@@ -118,7 +119,7 @@ def test_compact_rmse_is_the_rmse_of_the_built_angles_bit_for_bit(db, q_start, s
     key, top = _rmse_compact_top(
         cands.index, j.words, j.psi, j.grid, j.phi, q_cur, db.robot.lower, db.robot.upper, 16
     )
-    expected = O._rmse_kernel(np.ascontiguousarray(cands.q), q_cur, db.robot.lower, db.robot.upper)
+    expected = _rmse_kernel(np.ascontiguousarray(cands.q), q_cur, db.robot.lower, db.robot.upper)
     assert key.tobytes() == expected.tobytes()
     assert top.tolist() == [i for i in np.argsort(expected, kind="stable") if np.isfinite(expected[i])][:16]
 
@@ -344,7 +345,7 @@ def test_lazy_ranking_is_the_stable_ranking(seed):
     cand = rng.uniform(-np.pi, np.pi, (C_, 5))
     q = rng.uniform(-4.0, 4.0, 6)
     lo, hi = np.full(6, -2 * np.pi), np.full(6, 2 * np.pi)
-    rmse = O._rmse_kernel(cand, q, lo, hi)
+    rmse = _rmse_kernel(cand, q, lo, hi)
     top = _top(rmse, 16)
     assert top.tolist() == list(np.argsort(rmse, kind="stable")[:16])
 
@@ -356,9 +357,9 @@ def test_screener_hands_out_exactly_the_candidates_layer_a_does_not_prove_collid
     for target, obstacles in _scenes(db, q_start, 2, 400 + seed):
         ob = C.ObstacleSet.from_obstacles(obstacles)
         cq = np.ascontiguousarray(db.query(target).q)
-        rmse = O._rmse_kernel(cq, q_start, db.robot.lower, db.robot.upper)
+        rmse = _rmse_kernel(cq, q_start, db.robot.lower, db.robot.upper)
         order = [i for i in np.argsort(rmse, kind="stable") if np.isfinite(rmse[i])]
-        Q = O._adjust_rows(cq, np.array(order), q_start, db.robot.lower, db.robot.upper)
+        Q = _adjust_rows(cq, np.array(order), q_start, db.robot.lower, db.robot.upper)
         status, undecided = C.classify_segments(db.robot, C.segments(db.robot, Q), ob, 0.02, pairs=True)
         expected = [(r, int(order[r]), int(status[r])) for r in range(len(order)) if status[r] != C.COLLIDING]
         cands = db.query(target)
@@ -440,3 +441,63 @@ def test_warm_up_loads_every_kernel_a_query_can_reach():
     before, after = ast.literal_eval(out.stdout.strip().splitlines()[-1])
     assert after == [], f"not loaded by warm_up: {after}"
     assert len(before) < len(O.KERNELS)  # the database build loads some, not all
+
+
+def test_failure_kind_and_its_exception(db, checker, q_start):
+    """``failure`` names why a search found no answer; raise_for_failure maps it to the planner's errors."""
+    from planner.errors import NoCollisionFreeCandidate, UnreachableTarget
+
+    far = [3.0, 0.0, 0.2]
+    for fn in (O.reconfigure, O.reconfigure_literal):
+        res = fn(db, q_start, far, [], None, checker)
+        assert not res.ok and res.failure == "unreachable" and res.target.tolist() == far
+        with pytest.raises(UnreachableTarget) as info:
+            res.raise_for_failure()
+        assert str(info.value) == f"position {far} m: {res.reason}"
+
+    target = X0 + np.array([0.0, -0.25, 0.0])
+    blob = make_obstacle("blob", "sphere", target, radius=0.12)
+    for fn in (O.reconfigure, O.reconfigure_literal):
+        res = fn(db, q_start, target, [blob], None, checker)
+        assert not res.ok and res.failure == "none_free" and res.candidates > 0
+        with pytest.raises(NoCollisionFreeCandidate) as info:
+            res.raise_for_failure()
+        assert str(info.value) == f"{res.reason} ({res.checked} of {res.candidates} candidates examined)"
+    res = O.reconfigure(db, q_start, target, [blob], O.OMRMOptions(screen_budget=1), checker)
+    assert not res.ok and res.failure == "budget" and "screen_budget" in str(res.reason)
+    with pytest.raises(NoCollisionFreeCandidate):
+        res.raise_for_failure()
+
+    target, obstacles = _scenes(db, q_start, 1, 11)[0]
+    res = O.reconfigure(db, q_start, target, obstacles, None, checker)
+    assert res.ok and res.failure is None and np.array_equal(res.target, target)
+    assert res.raise_for_failure() is None
+    for opts in (O.OMRMOptions(max_transitions=0), O.OMRMOptions(transition_budget=1)):
+        res = O.reconfigure(db, q_start, target, obstacles, opts, checker)
+        assert not res.ok and res.failure == "budget"
+    touching = make_obstacle(
+        "s", "sphere", K.capsule_segments(db.robot, q_start)[0, 5].mean(axis=0), radius=0.05
+    )
+    res = O.reconfigure(db, q_start, X0 + np.array([0.0, 0.03, 0.0]), [touching], None, checker)
+    assert not res.ok and res.failure == "none_free"  # no transition from the start is free
+
+
+def test_free_candidates_are_the_free_ones_in_ranking_order(db, checker, q_start):
+    """free_candidates is the brute-force list: every FCL-free candidate, by (RMSE, index)."""
+    for target, obstacles in _scenes(db, q_start, 2, 600):
+        cq = np.ascontiguousarray(db.query(target).q)
+        rmse = _rmse_kernel(cq, q_start, db.robot.lower, db.robot.upper)
+        order = [i for i in np.argsort(rmse, kind="stable") if np.isfinite(rmse[i])]
+        Q = _adjust_rows(cq, np.array(order), q_start, db.robot.lower, db.robot.upper)
+        expected = [q for q in Q if checker.is_free(q, obstacles, 0.02)]
+        found = O.free_candidates(db, q_start, target, obstacles, checker=checker)
+        assert found.candidates == len(cq) and found.reason is None
+        np.testing.assert_array_equal(found.q, np.array(expected).reshape(-1, 6))
+        first = O.free_candidates(db, q_start, target, obstacles, limit=3, checker=checker)
+        np.testing.assert_array_equal(first.q, found.q[:3])
+    far = O.free_candidates(db, q_start, [3.0, 0.0, 0.2], [])
+    assert (
+        far.candidates == 0 and len(far) == 0 and far.q.shape == (0, 6) and "out of reach" in str(far.reason)
+    )
+    with pytest.raises(InvalidInput, match="limit"):
+        O.free_candidates(db, q_start, X0, [], limit=0)

@@ -63,6 +63,7 @@ def _result(
     ok: bool,
     q: np.ndarray | None,
     q_cur: np.ndarray,
+    target: np.ndarray,
     error: float,
     candidates: int,
     checked: int,
@@ -70,6 +71,10 @@ def _result(
     t0: float,
     **extra: Any,
 ) -> OMRMResult:
+    """The frozen result: ``q`` (6,) [rad] copied read-only, its joint change from ``q_cur``,
+    ``target`` (3,) [m] copied read-only; ``timings["total"]`` [ms] since ``t0`` set last."""
+    target = np.array(target, dtype=float)
+    target.setflags(write=False)
     if q is not None:
         q = np.array(q, dtype=float)
         q.setflags(write=False)
@@ -78,7 +83,7 @@ def _result(
         mean_abs = sum(map(abs, d)) / len(d)
     else:
         rmse = mean_abs = math.nan
-    out = OMRMResult(ok, q, rmse, mean_abs, error, candidates, checked, timings, **extra)
+    out = OMRMResult(ok, q, rmse, mean_abs, error, candidates, checked, timings, target, **extra)
     timings["total"] = (time.perf_counter() - t0) * 1e3  # the result's construction included
     return out
 

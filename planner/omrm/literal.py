@@ -13,7 +13,7 @@ from planner.obstacles import Obstacle
 from planner.omrm.ranking import _adjust_rows, _rmse_kernel
 
 from .common import _prepare, _result, _timings, _verify_start, default_checker
-from .options import CandidateSource, OMRMOptions, OMRMResult
+from .options import NONE_FREE, UNREACHABLE, CandidateSource, OMRMOptions, OMRMResult
 
 
 def reconfigure_literal(
@@ -45,8 +45,9 @@ def reconfigure_literal(
     C = len(cands)
     if C == 0:
         return _result(
-            False, None, q_cur, math.nan, 0, 0, T, t0, reason=f"no database candidates: {cands.reason}"
-        )
+            False, None, q_cur, x, math.nan, 0, 0, T, t0, reason=f"no database candidates: {cands.reason}",
+            failure=UNREACHABLE,
+        )  # fmt: skip
     t = time.perf_counter()
     cq = np.ascontiguousarray(cands.q, dtype=np.float64)
     rmse = _rmse_kernel(cq, q_cur, robot.lower, robot.upper)
@@ -65,6 +66,7 @@ def reconfigure_literal(
                 True,
                 qi,
                 q_cur,
+                x,
                 float(cands.error[i]),
                 C,
                 pos + 1,
@@ -78,11 +80,13 @@ def reconfigure_literal(
         False,
         None,
         q_cur,
+        x,
         math.nan,
         C,
         C,
         T,
         t0,
         reason=f"no alternative configuration: all {C} candidates collide",
+        failure=NONE_FREE,
         fcl_checks=ch.queries - fcl_before,
     )

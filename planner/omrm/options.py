@@ -9,12 +9,18 @@ from typing import Any, Protocol
 import numpy as np
 
 from planner.collision import check_safety
-from planner.errors import InvalidInput
+from planner.errors import InvalidInput, NoCollisionFreeCandidate, UnreachableTarget
 from planner.robot import RobotModel
 
 STAGES = ("lookup", "rmse", "rank", "collision", "refine", "transition", "total")
 PRECISION_M = 1e-3  # [m] a refined answer's tool position error is below this
 CLOSE_GOAL_M = 2.5e-4  # [m] the clearance goal of the second refinement pass (the first: GOAL_M, 1 mm)
+
+# Why a search found no answer (OMRMResult.failure).
+UNREACHABLE = "unreachable"  # the database has no candidate for the target
+NONE_FREE = "none_free"  # every candidate collides, lies outside the cone or needs a colliding transition
+BUDGET = "budget"  # a latency bound (max_transitions, transition_budget, screen_budget) ended the search
+FAILURES = (UNREACHABLE, NONE_FREE, BUDGET)
 
 
 class CandidateSource(Protocol):
@@ -141,6 +147,7 @@ class OMRMResult:
         candidates: C, the number of database candidates for the target.
         checked: how many ranked candidates were screened (the answer included).
         timings_ms: per stage (lookup, rmse, rank, collision, refine, transition, total) [ms].
+        target: (3,) [m] the target x_k the search was asked for, base frame (read-only).
         reason: why ``ok`` is False (None otherwise).
         rank: 0-based position of the answer in the RMSE ranking, or None.
         refined: the answer is refined (error < ``PRECISION_M``). False with refinement on
@@ -151,6 +158,10 @@ class OMRMResult:
         via: (6,) [rad] a configuration the motion passes through: the transition is
             current -> ``via`` -> ``q``, each straight joint motion checked (the straight
             motion current -> ``q`` collides). None: straight to ``q``.
+        failure: None when ``ok``; otherwise one of :data:`FAILURES`: ``"unreachable"`` (the
+            database has no candidate for the target), ``"none_free"`` (every candidate
+            collides, none lies in the orientation cone, or none has a free transition) or
+            ``"budget"`` (a latency bound ended the search).
     """
 
     ok: bool
@@ -161,6 +172,7 @@ class OMRMResult:
     candidates: int
     checked: int
     timings_ms: dict[str, float]
+    target: np.ndarray
     reason: str | None = None
     rank: int | None = None
     refined: bool = False
@@ -168,3 +180,20 @@ class OMRMResult:
     transitions_skipped: int = 0
     transition_samples: int = 0
     via: np.ndarray | None = None
+    failure: str | None = None
+
+    def raise_for_failure(self) -> None:
+        """Do nothing when ``ok``; otherwise raise the planner error of :attr:`failure`.
+
+        Raises:
+            UnreachableTarget: ``failure == "unreachable"``.
+            NoCollisionFreeCandidate: any other failure (no free candidate, or a bound ended
+                the search).
+        """
+        if self.failure is None:
+            return
+        if self.failure == UNREACHABLE:
+            raise UnreachableTarget(f"position {self.target.tolist()} m: {self.reason}")
+        raise NoCollisionFreeCandidate(
+            f"{self.reason} ({self.checked} of {self.candidates} candidates examined)"
+        )
