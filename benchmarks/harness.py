@@ -17,7 +17,7 @@ from types import TracebackType
 import uvicorn
 from fastapi import FastAPI
 
-from server.main import uvicorn_options
+from server.serve import uvicorn_options
 from server.settings import Settings
 
 
@@ -47,7 +47,7 @@ class ServerThread:
 
     The listening socket is bound here (port 0: the OS picks), so there is no race for the port.
     uvicorn runs with the options of ``hybrid-planner serve`` for the app's settings
-    (:func:`server.main.uvicorn_options`); ``ws_max_size``, when given, overrides its hard
+    (:func:`server.serve.uvicorn_options`); ``ws_max_size``, when given, overrides its hard
     WebSocket message limit (bigger messages close with 1009).
     """
 

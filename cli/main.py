@@ -89,7 +89,7 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
-    from server.main import serve
+    from server.serve import serve
 
     serve(host=args.host, port=args.port, viewer_port=args.viewer_port, robot=args.robot)
     return 0

@@ -1,16 +1,20 @@
-"""The one place that maps planner exceptions (and anything unexpected) to HTTP responses.
+"""The service's exception tree and the one place that maps it, and the planner's, to HTTP responses.
 
-Every error body is ``{"error": <class name or HTTP phrase>, "detail": <message or list>}``; validation errors
-add ``"message"``, a one-line summary. Unknown exceptions become a generic 500 (the traceback
-goes to the log, never into the body).
+:class:`ServiceError` is the root of what the service itself refuses (an unknown id, a busy arm);
+the planner's own refusals are :class:`planner.PlannerError`. :data:`STATUS` maps both trees to
+HTTP statuses. Every error body is ``{"error": <class name or HTTP phrase>, "detail": <message or
+list>}``; validation errors add ``"message"``, a one-line summary. Unknown exceptions become a
+generic 500 (the traceback goes to the log, never into the body).
 """
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterable
 from http import HTTPStatus
 from typing import Any
 
+import numpy as np
 from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
@@ -28,14 +32,61 @@ from planner import (
     StartInCollision,
     UnreachableTarget,
 )
-from server.live.tasks import StartMismatch, TaskConflict, UnknownTask
-from server.live.world import UnknownObstacle
 
 log = logging.getLogger(__name__)
 
+
+class ServiceError(Exception):
+    """Root of the service's own errors: a request the live state refuses (its message says why)."""
+
+
+class UnknownObstacle(ServiceError, LookupError):
+    """An obstacle id that is not in the world (HTTP 404)."""
+
+    def __init__(self, obstacle_id: str, known: Iterable[str]):
+        known = sorted(known)
+        super().__init__(
+            f"no obstacle {obstacle_id!r}; known ids: {', '.join(known) if known else '(none, the world is empty)'}"
+        )
+
+
+class UnknownTask(ServiceError, LookupError):
+    """A task id the service does not know (HTTP 404); ``kept``: how many recent tasks it keeps."""
+
+    def __init__(self, task_id: str, known: list[str], kept: int):
+        super().__init__(
+            f"no task {task_id!r}; known: {', '.join(known) if known else '(none yet)'} "
+            f"(the last {kept} are kept)"
+        )
+
+
+class TaskConflict(ServiceError):
+    """A task is already running on the arm (HTTP 409)."""
+
+    def __init__(self, active_id: str):
+        super().__init__(
+            f"task {active_id} is still active on this arm; stop it first (DELETE /tasks/{active_id}) "
+            "or wait for it to end"
+        )
+
+
+class StartMismatch(ServiceError):
+    """A ``q_start`` (6,) [rad] a real arm is not within ``tolerance_rad`` of (HTTP 409).
+
+    Only the simulated arm can be moved there.
+    """
+
+    def __init__(self, q_now: np.ndarray, q_start: np.ndarray, tolerance_rad: float):
+        super().__init__(
+            f"the arm is at {np.round(q_now, 4).tolist()} rad, not at q_start "
+            f"{np.round(q_start, 4).tolist()} rad (tolerance {tolerance_rad} rad); only the simulated "
+            "arm can be moved there: omit q_start or move the arm first"
+        )
+
+
 # Checked in order: the first class the exception is an instance of decides.
 # InvalidInput covers InvalidObstacle, OutsideGrid and ScenarioError; DatabaseError covers DatabaseMismatch.
-STATUS: tuple[tuple[type[PlannerError], int], ...] = (
+STATUS: tuple[tuple[type[Exception], int], ...] = (
     (InvalidInput, 422),
     (UnreachableTarget, 422),
     (NoCollisionFreeCandidate, 409),
@@ -44,16 +95,20 @@ STATUS: tuple[tuple[type[PlannerError], int], ...] = (
     (FallbackFailed, 409),
     (RobotModelError, 404),  # requests reach a robot only by name: an unknown name
     (DatabaseError, 503),
+    (UnknownObstacle, 404),
+    (UnknownTask, 404),
+    (TaskConflict, 409),
+    (StartMismatch, 409),
 )
 
 
-def status_for(exc: PlannerError) -> int:
-    """HTTP status of a planner exception (500 for a PlannerError not in :data:`STATUS`)."""
+def status_for(exc: Exception) -> int:
+    """HTTP status of a planner or service exception (500 for one not in :data:`STATUS`)."""
     return next((code for cls, code in STATUS if isinstance(exc, cls)), 500)
 
 
 def error_body(exc: BaseException) -> dict[str, Any]:
-    """The JSON error body of a planner exception (also sent on the WebSockets)."""
+    """The JSON error body of a planner or service exception (also sent on the WebSockets)."""
     return {"error": type(exc).__name__, "detail": str(exc)}
 
 
@@ -70,14 +125,15 @@ def validation_errors(errors: Any) -> list[dict[str, Any]]:
 
 
 def summary(errors: list[dict[str, Any]]) -> str:
+    """One line of ``loc: msg`` per validation error, joined by ``; ``."""
     return "; ".join(f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in errors)
 
 
-async def _planner_error(request: Request, exc: Exception) -> JSONResponse:
-    assert isinstance(exc, PlannerError)
+async def _domain_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, PlannerError | ServiceError)
     code = status_for(exc)
     if code == 500:
-        log.error("unmapped planner error on %s", request.url.path, exc_info=exc)
+        log.error("unmapped %s on %s", type(exc).__name__, request.url.path, exc_info=exc)
     return JSONResponse(error_body(exc), status_code=code)
 
 
@@ -86,20 +142,6 @@ async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
     errors = validation_errors(exc.errors())
     body = {"error": "ValidationError", "detail": errors, "message": summary(errors)}
     return JSONResponse(body, status_code=422)
-
-
-# Service (not planner) errors: an unknown id is 404, a busy arm 409.
-SERVICE_STATUS: tuple[tuple[type[Exception], int], ...] = (
-    (UnknownObstacle, 404),
-    (UnknownTask, 404),
-    (TaskConflict, 409),
-    (StartMismatch, 409),
-)
-
-
-async def _service_error(request: Request, exc: Exception) -> JSONResponse:
-    code = next(code for cls, code in SERVICE_STATUS if isinstance(exc, cls))
-    return JSONResponse({"error": type(exc).__name__, "detail": str(exc.args[0])}, status_code=code)
 
 
 def _unparsable_body(cause: BaseException) -> JSONResponse:
@@ -129,9 +171,8 @@ async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
 
 def install(app: FastAPI) -> None:
     """Register the handlers on ``app``."""
-    app.add_exception_handler(PlannerError, _planner_error)
+    app.add_exception_handler(PlannerError, _domain_error)
+    app.add_exception_handler(ServiceError, _domain_error)
     app.add_exception_handler(RequestValidationError, _validation_error)
-    for cls, _ in SERVICE_STATUS:
-        app.add_exception_handler(cls, _service_error)
     app.add_exception_handler(HTTPException, _http_error)
     app.add_exception_handler(Exception, _unexpected)

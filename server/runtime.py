@@ -5,8 +5,8 @@ simulated arm → control loop → task manager → scenario replay → planning
 stops them in reverse order, so the viewer's port is free when it returns.
 
 The database is loaded with :func:`planner.ensure_database` (settings ``db_step_deg`` and
-``db_cell_m``): the cached file when there is one, else it is built once (30-60 s for the
-default, with a progress bar) and cached. Tests pass a small one to :func:`open_runtime`.
+``db_cell_m``): the cached file when there is one, else it is built once (with a progress bar)
+and cached. Tests pass a small one to :func:`open_runtime`.
 """
 
 from __future__ import annotations
@@ -30,13 +30,13 @@ from planner import (
     load_robot,
     scenario_names,
 )
-from server.errors import error_body
+from server.errors import TaskConflict, error_body
 from server.live.control import ControlLoop
 from server.live.driver import Driver, SimulatedArm
 from server.live.pacing import PacedThreadPool
 from server.live.replay import ScenarioReplay
 from server.live.state import OperatorInputs, RobotState
-from server.live.tasks import TaskConflict, TaskManager
+from server.live.tasks import TaskManager
 from server.live.world import World
 from server.settings import Settings
 from server.viewer.scene import Viewer
@@ -46,6 +46,8 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class Runtime:
+    """The service's live parts, built by :func:`open_runtime` and reached through ``server.deps``."""
+
     settings: Settings
     robot: RobotModel
     database: ConfigurationDatabase
@@ -109,25 +111,26 @@ def _wire_viewer(viewer: Viewer, rt: Runtime) -> None:
     viewer.on_stop_replay(rt.replay.stop)
 
 
-@contextmanager
-def open_runtime(
-    settings: Settings,
-    *,
-    robot: RobotModel | None = None,
-    database: ConfigurationDatabase | None = None,
-    start_viewer: bool | None = None,
-) -> Iterator[Runtime]:
-    """Build and start the runtime; stop it on exit.
+def _viewer(
+    settings: Settings, robot: RobotModel, world: World, state: RobotState, operator: OperatorInputs
+) -> Viewer:
+    """The viser viewer of the runtime's parts, view-only off loopback (not started)."""
+    return Viewer(
+        robot,
+        world,
+        state,
+        operator,
+        host=settings.host,
+        port=settings.viewer_port,
+        controls=settings.is_loopback,
+        scenarios=scenario_names(),
+    )
 
-    Args:
-        settings: service settings.
-        robot: a loaded robot model (default: ``load_robot(settings.robot)``).
-        database: a configuration database for ``robot`` (default: ``ensure_database``).
-        start_viewer: start viser (default: when ``settings.viewer_port`` is not 0).
-    """
-    robot = robot if robot is not None else load_robot(settings.robot)
-    if database is None:
-        database = ensure_database(robot, settings.db_step_deg, settings.db_cell_m, progress=True)
+
+def _build(
+    settings: Settings, robot: RobotModel, database: ConfigurationDatabase, start_viewer: bool | None
+) -> Runtime:
+    """Every part of the runtime, wired together and not yet started (the planner warmed up)."""
     planner = HybridPlanner(robot, database, grid_from(settings))
     if settings.warm_up:
         log.info("planner warm-up took %.2f s", planner.warm_up())
@@ -145,18 +148,8 @@ def open_runtime(
     )
     tasks = TaskManager(planner, control, driver, state, world, operator)
     replay = ScenarioReplay(world, max_frame_bytes=settings.ws_max_frame_bytes)
-    viewer = None
-    if start_viewer if start_viewer is not None else settings.viewer_port != 0:
-        viewer = Viewer(
-            robot,
-            world,
-            state,
-            operator,
-            host=settings.host,
-            port=settings.viewer_port,
-            controls=settings.is_loopback,
-            scenarios=scenario_names(),
-        )
+    with_viewer = start_viewer if start_viewer is not None else settings.viewer_port != 0
+    viewer = _viewer(settings, robot, world, state, operator) if with_viewer else None
     pool = PacedThreadPool(
         settings.planning_workers, duty=settings.planning_duty, thread_name_prefix="planning"
     )
@@ -179,20 +172,46 @@ def open_runtime(
     )
     if viewer is not None:
         _wire_viewer(viewer, rt)
+    return rt
+
+
+@contextmanager
+def open_runtime(
+    settings: Settings,
+    *,
+    robot: RobotModel | None = None,
+    database: ConfigurationDatabase | None = None,
+    start_viewer: bool | None = None,
+) -> Iterator[Runtime]:
+    """Build and start the runtime; stop it on exit, in reverse order.
+
+    While it runs, the interpreter's switch interval is ``settings.gil_switch_interval_s``
+    (when set); the previous one is restored on exit.
+
+    Args:
+        settings: service settings.
+        robot: a loaded robot model (default: ``load_robot(settings.robot)``).
+        database: a configuration database for ``robot`` (default: ``ensure_database``).
+        start_viewer: start viser (default: when ``settings.viewer_port`` is not 0).
+    """
+    robot = robot if robot is not None else load_robot(settings.robot)
+    if database is None:
+        database = ensure_database(robot, settings.db_step_deg, settings.db_cell_m, progress=True)
+    rt = _build(settings, robot, database, start_viewer)
     switch = sys.getswitchinterval()
     if settings.gil_switch_interval_s is not None:
         sys.setswitchinterval(settings.gil_switch_interval_s)
-    control.start()
+    rt.control.start()
     try:
-        if viewer is not None:
-            viewer.start()
+        if rt.viewer is not None:
+            rt.viewer.start()
         yield rt
     finally:
         sys.setswitchinterval(switch)
-        if viewer is not None:
-            viewer.stop()
-        replay.stop()
-        tasks.close()
-        control.stop()
-        for p in (pool, batch):
+        if rt.viewer is not None:
+            rt.viewer.stop()
+        rt.replay.stop()
+        rt.tasks.close()
+        rt.control.stop()
+        for p in (rt.planning_pool, rt.batch_pool):
             p.shutdown(wait=False, cancel_futures=True)  # a plan in progress ends on its own

@@ -74,25 +74,22 @@ class Settings(BaseSettings):
         ge=1,
         le=64,
         description="POST /path and /reconfigure computed at once (more wait); the planner holds the interpreter "
-        "lock, so one thread serves as many requests/s as two, and a second only takes the lock from the "
-        "control loop (reliability bench: control period p99 65 -> 43 ms, OMRM p99 16 -> 6 ms)",
+        "lock, so a second thread adds no throughput, only contention with the control loop",
     )
     planning_duty: float = Field(
         default=0.5,
         gt=0.0,
         le=1.0,
         description="largest share of the wall time the /path and /reconfigure threads compute back to back "
-        "(server.live.pacing; 1 = unpaced): leaves the interpreter lock to the control loop under saturating load "
-        "(reliability bench, 3 runs each: control period p99 65 ms unpaced, 43 ms at 0.6)",
+        "(server.live.pacing; 1 = unpaced): leaves the interpreter lock to the control loop under saturating load",
     )
     gil_switch_interval_s: float | None = Field(
         default=0.001,
         gt=0.0,
         le=0.1,
-        description="the interpreter's thread switch interval while the service runs (sys.setswitchinterval; "
-        "None: leave Python's 5 ms): how long a thread that wants the interpreter lock, such as the control "
-        "loop's, waits behind a busy one (reliability bench, 2 runs each: tick p99 18-26 -> 13-14 ms, "
-        "control period p99 at the offered load 45-60 -> 32-35 ms)",
+        description="the interpreter's thread switch interval while the service runs [s] (sys.setswitchinterval, "
+        "restored at shutdown; None: leave Python's): how long a thread that wants the interpreter lock, such "
+        "as the control loop's, waits behind a busy one",
     )
     batch_workers: int = Field(
         default=1,
@@ -101,17 +98,10 @@ class Settings(BaseSettings):
         description="POST /plan computed at once (more wait), in threads of their own: a plan of seconds never "
         "holds up /path and /reconfigure",
     )
-    switch_interval_ms: float = Field(
-        default=1.0,
-        gt=0.0,
-        le=100.0,
-        description="hybrid-planner serve: the interpreter's thread switch interval (Python's default 5) [ms]; "
-        "shorter lets the control loop's thread take the interpreter lock sooner from planning threads",
-    )
     access_log: bool = Field(
         default=False,
-        description="hybrid-planner serve: log every HTTP request (uvicorn's access log); off by default: at a "
-        "few hundred requests/s the log line cost ~10 % of the event loop's time",
+        description="hybrid-planner serve: log every HTTP request (uvicorn's access log); off by default: the "
+        "log line is a noticeable share of the event loop's time under load",
     )
     max_plan_samples: int = Field(
         default=500, ge=2, le=100_000, description="POST /plan subsamples longer trajectories to this many"

@@ -19,6 +19,9 @@ from server.settings import Settings
 
 SMALL_STEP_DEG = 8.0  # ~2 s to build; the paper-sim scenarios and the e2e person still succeed
 
+# The UR5e's home pose (home_q_deg in robots/ur5e/robot.yaml) [rad]: where RobotState and SimulatedArm start.
+HOME_Q = load_robot("ur5e").home_q
+
 # The paper's simulation start (tool at (0.42, 0.10, 0.26) m, gripper down, elbow up) [rad].
 PAPER_START_Q = [3.088992, -1.761026, 1.896187, -1.729074, -1.612932, 0.0]
 

@@ -18,7 +18,8 @@ from server_fixtures import PAPER_START_Q, make_app, make_client, small_database
 
 from benchmarks.harness import ServerThread
 from planner import HybridOptions
-from server.live import planning, tasks
+from server.live import request_obstacles as planning
+from server.live import tasks
 from server.live.control import STATS_WINDOW, ControlLoop
 from server.live.driver import SimulatedArm
 from server.live.state import RobotState

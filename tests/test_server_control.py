@@ -6,11 +6,12 @@ import time
 
 import numpy as np
 import pytest
+from server_fixtures import HOME_Q
 
 from planner import InvalidInput, make_obstacle, tool_position
 from server.live.control import ControlLoop
 from server.live.driver import SimulatedArm
-from server.live.state import HOME_Q, OperatorInputs, RobotState
+from server.live.state import OperatorInputs, RobotState
 from server.live.world import World
 
 

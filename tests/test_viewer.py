@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
-from server_fixtures import small_database
+from server_fixtures import HOME_Q, small_database
 
 from benchmarks.harness import ServerThread, free_port, port_is_free
 from planner import link_frames, make_obstacle
-from server.live.state import HOME_Q, OperatorInputs, RobotState
+from server.live.state import OperatorInputs, RobotState
 from server.live.world import World
 from server.main import create_app
 from server.settings import Settings

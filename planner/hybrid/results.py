@@ -17,7 +17,18 @@ EVENT_KINDS = (
 
 @dataclass(frozen=True)
 class Event:
-    """Something the planner decided, with when [s] and how long it took [ms]."""
+    """Something the planner decided, or the service noticed, with when [s] and how long it took [ms].
+
+    Attributes:
+        kind: what happened (the planner's kinds: :data:`EVENT_KINDS`; the service adds its own).
+        t: when [s], on its stream's clock: a run's (simulated) time, a task's time since it
+            started, or the monotonic clock in the service's state stream.
+        step: the planner's step (waypoints reached so far) when it happened; 0 outside a run.
+        detail: what a person reads.
+        time_ms: compute time of the decision [ms].
+        data: JSON-ready details (e.g. ``q_old`` and ``q_new`` (6,) [rad] of a reconfiguration).
+        id: position in the stream that keeps the event, from 1; 0: not kept in one.
+    """
 
     kind: str
     t: float
@@ -25,6 +36,12 @@ class Event:
     detail: str = ""
     time_ms: float = 0.0
     data: dict = field(default_factory=dict)
+    id: int = 0
+
+    @property
+    def message(self) -> str:
+        """``detail``, under the name the service's ``/ws/state`` events use."""
+        return self.detail
 
     def to_dict(self) -> dict:
         return {

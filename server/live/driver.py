@@ -14,7 +14,6 @@ from typing import Protocol
 import numpy as np
 
 from planner import InvalidInput, RobotModel
-from server.live.state import HOME_Q
 
 
 class Driver(Protocol):
@@ -37,15 +36,16 @@ class SimulatedArm:
     def __init__(
         self,
         robot: RobotModel,
-        q0: object = HOME_Q,
+        q0: object = None,
         *,
         speed: float | None = None,
         clock: Callable[[], float] = time.monotonic,
     ):
+        """Start at ``q0`` (n,) [rad] (default: ``robot.home_q``); ``speed`` [rad/s] default: the robot's."""
         self._robot = robot
         self._lock = threading.Lock()
         self._clock = clock
-        self._q = np.array(q0, dtype=np.float64)
+        self._q = np.array(robot.home_q if q0 is None else q0, dtype=np.float64)
         self._target = self._q.copy()
         self._speed = float(robot.max_joint_speed if speed is None else speed)
         self._t = clock()

@@ -16,16 +16,12 @@ from typing import Any, Literal
 
 import numpy as np
 
-from planner import InvalidInput, RobotModel, tool_position
+from planner import Event, InvalidInput, RobotModel, tool_position
 
 # idle: no task yet; running / holding (no safe motion now, or a stale feed): a task is active;
 # done (goal reached), failed, stopped (DELETE /tasks/{id}): the last task ended.
 TaskState = Literal["idle", "running", "holding", "done", "failed", "stopped"]
 TASK_STATES: tuple[str, ...] = ("idle", "running", "holding", "done", "failed", "stopped")
-
-# A comfortable start pose of a UR arm (elbow up, tool pointing down) [rad], facing +x so that
-# the tool (0.49, 0.13, 0.32) m lies inside the default A* grid (the paper's 1 m cube).
-HOME_Q = np.array([np.pi, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
 
 
 def _frozen(a: object, shape: tuple[int, ...] | None = None) -> np.ndarray:
@@ -36,17 +32,6 @@ def _frozen(a: object, shape: tuple[int, ...] | None = None) -> np.ndarray:
         raise InvalidInput("values must be finite")
     arr.setflags(write=False)
     return arr
-
-
-@dataclass(frozen=True, slots=True)
-class Event:
-    """Something worth telling a person: a reconfiguration, a stale feed, a task request."""
-
-    id: int
-    t: float  # monotonic [s]
-    kind: str
-    message: str
-    data: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,12 +56,13 @@ class StateSnapshot:
 class RobotState:
     """The robot's current state; the control loop is its only regular writer."""
 
-    def __init__(self, robot: RobotModel, q0: object = HOME_Q, *, max_events: int = 64):
+    def __init__(self, robot: RobotModel, q0: object = None, *, max_events: int = 64):
+        """Start at ``q0`` (n,) [rad] (default: ``robot.home_q``), idle, keeping the last ``max_events`` events."""
         self._robot = robot
         self._lock = threading.Lock()
         self._events: deque[Event] = deque(maxlen=max_events)
         self._next_event = 1
-        q = _frozen(q0, (robot.n_joints,))
+        q = _frozen(robot.home_q if q0 is None else q0, (robot.n_joints,))
         self._snap = StateSnapshot(
             seq=0,
             t=time.monotonic(),
@@ -149,10 +135,22 @@ class RobotState:
             clearance_m=s.clearance_m if clearance_m is None else float(clearance_m),
         )
 
-    def record(self, kind: str, message: str, data: dict[str, Any] | None = None) -> Event:
-        """Append an event (the ring keeps the most recent ``max_events``)."""
+    def record(
+        self,
+        kind: str,
+        message: str,
+        data: dict[str, Any] | None = None,
+        *,
+        step: int = 0,
+        time_ms: float = 0.0,
+    ) -> Event:
+        """Append an event, numbered and stamped with the monotonic clock [s].
+
+        The ring keeps the most recent ``max_events``; ``step`` and ``time_ms`` [ms] are those of
+        the planner event it relays (0 for the service's own).
+        """
         with self._lock:
-            event = Event(self._next_event, time.monotonic(), kind, message, data)
+            event = Event(kind, time.monotonic(), step, message, time_ms, data or {}, self._next_event)
             self._next_event += 1
             self._events.append(event)
             self._snap = replace(self._snap, seq=self._snap.seq + 1, t=event.t, events=tuple(self._events))
@@ -166,13 +164,17 @@ class RobotState:
         *,
         message: str | None = None,
         data: dict[str, Any] | None = None,
+        step: int = 0,
+        time_ms: float = 0.0,
     ) -> Event:
-        """Tell the readers (the viewer flashes it) that OMRM switched configuration (kind ``reconfigure``)."""
+        """Tell the readers (the viewer flashes it) that OMRM switched from ``q_old`` to ``q_new`` (n,) [rad].
+
+        The event's kind is ``reconfigure``; its data holds ``q_old``, ``q_new`` and ``links``.
+        """
         a, b = _frozen(q_old, (self._robot.n_joints,)), _frozen(q_new, (self._robot.n_joints,))
         body = {**(data or {}), "q_old": a.tolist(), "q_new": b.tolist(), "links": list(links)}
-        return self.record(
-            "reconfigure", message or f"reconfigured ({', '.join(links) or 'whole arm'})", body
-        )
+        text = message or f"reconfigured ({', '.join(links) or 'whole arm'})"
+        return self.record("reconfigure", text, body, step=step, time_ms=time_ms)
 
 
 class OperatorInputs:

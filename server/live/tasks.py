@@ -23,12 +23,13 @@ import threading
 import time
 import uuid
 from collections import Counter, OrderedDict, deque
-from dataclasses import dataclass
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from planner import Event, HybridOptions, HybridPlanner, Session, StepResult, tool_position
+from server.errors import StartMismatch, TaskConflict, UnknownTask
 from server.live.control import ControlLoop
 from server.live.driver import Driver
 from server.live.state import OperatorInputs, RobotState, TaskState
@@ -44,51 +45,11 @@ START_TOLERANCE_RAD = 0.01  # a real arm must be this close to a requested q_sta
 log = logging.getLogger(__name__)
 
 
-class TaskConflict(Exception):
-    """A task is already running on the arm (mapped to HTTP 409)."""
-
-    def __init__(self, active_id: str):
-        super().__init__(
-            f"task {active_id} is still active on this arm; stop it first (DELETE /tasks/{active_id}) "
-            "or wait for it to end"
-        )
-
-
-class StartMismatch(Exception):
-    """A ``q_start`` a real arm is not at (mapped to HTTP 409): only the simulated arm can be moved there."""
-
-    def __init__(self, q_now: np.ndarray, q_start: np.ndarray):
-        super().__init__(
-            f"the arm is at {np.round(q_now, 4).tolist()} rad, not at q_start "
-            f"{np.round(q_start, 4).tolist()} rad (tolerance {START_TOLERANCE_RAD} rad); only the simulated "
-            "arm can be moved there: omit q_start or move the arm first"
-        )
-
-
-class UnknownTask(LookupError):
-    """A task id the service does not know (mapped to HTTP 404)."""
-
-    def __init__(self, task_id: str, known: list[str]):
-        super().__init__(
-            f"no task {task_id!r}; known: {', '.join(known) if known else '(none yet)'} "
-            f"(the last {KEEP_TASKS} are kept)"
-        )
-
-
-@dataclass(frozen=True, slots=True)
-class TaskEvent:
-    kind: str
-    t: float  # since the task started [s]
-    detail: str
-    time_ms: float = 0.0
-    data: dict[str, Any] | None = None
-
-
 class Timings:
     """Planning times [ms] of a task that may run for hours: the count and max of all, the recent window kept.
 
-    A task's session adds one per A* run or OMRM call (up to one per tick); keeping them all
-    grew without bound while a task held for long behind a person.
+    A task's session adds one per A* run or OMRM call (up to one per tick); memory stays bounded
+    by ``window`` however long the task runs.
     """
 
     def __init__(self, window: int = TIMING_WINDOW):
@@ -130,7 +91,8 @@ class Task:
         self.astar_ms = Timings()
         self.omrm_ms = Timings()
         self.counts: Counter[str] = Counter()
-        self.events: deque[TaskEvent] = deque(maxlen=MAX_TASK_EVENTS)
+        self.events: deque[Event] = deque(maxlen=MAX_TASK_EVENTS)
+        self._next_event = 1
 
     @property
     def active(self) -> bool:
@@ -144,11 +106,18 @@ class Task:
         t: float | None = None,
         time_ms: float = 0.0,
         data: dict | None = None,
-    ) -> TaskEvent:
-        e = TaskEvent(kind, time.monotonic() - self.t0 if t is None else t, detail, time_ms, data)
+    ) -> Event:
+        """Keep a service event at ``t`` [s] since the start (default: now)."""
+        when = time.monotonic() - self.t0 if t is None else t
+        return self.keep(Event(kind, when, 0, detail, time_ms, data or {}))
+
+    def keep(self, event: Event) -> Event:
+        """Number ``event`` in this task's stream and keep it (the last ``MAX_TASK_EVENTS``; all are counted)."""
         with self._lock:
+            e = replace(event, id=self._next_event)
+            self._next_event += 1
             self.events.append(e)
-            self.counts[kind] += 1
+            self.counts[e.kind] += 1
         return e
 
     def set_state(self, state: TaskState, reason: str | None = None) -> bool:
@@ -163,7 +132,7 @@ class Task:
             return True
 
     def public(self) -> dict[str, Any]:
-        """A JSON-ready copy (``TaskPublic``)."""
+        """The fields of ``TaskPublic`` (events as :class:`planner.Event`, the schema reads their attributes)."""
         with self._lock:
             end = self.ended if self.ended is not None else time.monotonic()
             return {
@@ -183,10 +152,7 @@ class Task:
                 "astar_ms": self.astar_ms.summary(),
                 "omrm_ms": self.omrm_ms.summary(),
                 "min_clearance_m": self.min_clearance,
-                "events": [
-                    {"kind": e.kind, "t": e.t, "detail": e.detail, "time_ms": e.time_ms, "data": e.data}
-                    for e in self.events
-                ],
+                "events": list(self.events),
             }
 
 
@@ -303,11 +269,13 @@ class TaskController:
     def _event(self, e: Event) -> None:
         data: dict[str, Any] = {"task": self.task.id, "step": e.step, "time_ms": e.time_ms}
         data.update({k: v for k, v in e.data.items() if k not in ("q_old", "q_new")})
-        self.task.add_event(e.kind, e.detail, t=e.t, time_ms=e.time_ms, data=dict(e.data) or None)
+        self.task.keep(e)
         if e.kind == "reconfigure" and "q_old" in e.data and "q_new" in e.data:
-            self.state.record_reconfiguration(e.data["q_old"], e.data["q_new"], message=e.detail, data=data)
+            self.state.record_reconfiguration(
+                e.data["q_old"], e.data["q_new"], message=e.detail, data=data, step=e.step, time_ms=e.time_ms
+            )
         else:
-            self.state.record(e.kind, e.detail, data)
+            self.state.record(e.kind, e.detail, data, step=e.step, time_ms=e.time_ms)
 
 
 class TaskManager:
@@ -351,8 +319,10 @@ class TaskManager:
             safety_distance: [m]; default: the operator's (viewer slider / service setting).
 
         Raises:
-            TaskConflict: a task is active. StartMismatch: a real arm is not at ``q_start``. InvalidInput, OutsideGrid, UnreachableTarget (422);
-            NoPath, StartInCollision (409): see :mod:`server.live.planning`.
+            TaskConflict: a task is active.
+            StartMismatch: a real arm is not at ``q_start``.
+            InvalidInput, OutsideGrid, UnreachableTarget, NoPath, StartInCollision: the planner's
+                request checks (``HybridPlanner.check_joint_limits``, ``check_start``, ``check_goal``).
         """
         g = np.asarray(goal, dtype=np.float64).reshape(3)
         safety = self.operator.safety_distance_m if safety_distance is None else safety_distance
@@ -370,7 +340,7 @@ class TaskManager:
             teleport = q_start is not None and not np.allclose(q0, q_now, atol=1e-9)
             if teleport and not hasattr(self.driver, "reset"):
                 if np.max(np.abs(q0 - q_now)) > START_TOLERANCE_RAD:
-                    raise StartMismatch(q_now, q0)
+                    raise StartMismatch(q_now, q0, START_TOLERANCE_RAD)
                 teleport = False
             obstacles = self.world.snapshot().obstacles
             self.planner.check_start(q0, obstacles, options)
@@ -405,7 +375,7 @@ class TaskManager:
         """Raises :class:`UnknownTask`."""
         task = self._tasks.get(task_id)
         if task is None:
-            raise UnknownTask(task_id, list(self._tasks))
+            raise UnknownTask(task_id, list(self._tasks), KEEP_TASKS)
         return task
 
     def list(self) -> list[Task]:

@@ -18,19 +18,10 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
 from planner import InvalidObstacle, Obstacle, obstacle_from_dict
+from server.errors import UnknownObstacle
 
 MAX_WORLD_OBSTACLES = 64
 log = logging.getLogger(__name__)
-
-
-class UnknownObstacle(LookupError):
-    """An obstacle id that is not in the world (mapped to HTTP 404)."""
-
-    def __init__(self, obstacle_id: str, known: Iterable[str]):
-        known = sorted(known)
-        super().__init__(
-            f"no obstacle {obstacle_id!r}; known ids: {', '.join(known) if known else '(none, the world is empty)'}"
-        )
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,26 +1,18 @@
 """One-shot planning: A* (``/path``), OMRM (``/reconfigure``) and the batch hybrid plan (``/plan``).
 
-The planning runs in worker threads, so a slow plan never blocks the event loop (the feed and
-``/ws/state`` keep going), but few at a time (:func:`offload`): ``/path`` and ``/reconfigure``
-in the runtime's ``planning_pool`` (``settings.planning_workers`` threads, default 1, paced to
-``settings.planning_duty`` of the wall time when its jobs run back to back: ``server.live.pacing``),
-``/plan`` in its ``batch_pool`` (``settings.batch_workers``, default 1), so that a plan of
-seconds never holds up the millisecond requests. The planner holds the interpreter lock, so more
-planning threads add no throughput, only contention with the control loop's thread (20
-concurrent clients on 40 pool threads pushed the control period's p99 from 20 to ~100 ms; 2
-planning threads instead of 1, one run each: 65 instead of 43 ms, for the same requests/s).
-Requests beyond that wait in the pool's queue, holding nothing; one whose client left before
-its turn is dropped from the queue (the awaiting coroutine's cancellation cancels the queued
-job). The hop is ``loop.run_in_executor`` rather than ``anyio.to_thread`` with a capacity
-limiter, which was ~15 % of the event loop's samples under the reliability bench's load
-(py-spy). Request obstacles apply to that request only; without them the live world is used as
-one snapshot.
+The planning runs in worker threads, never in the event loop (the feed and ``/ws/state`` keep
+going), a few at a time (:func:`offload`): ``/path`` and ``/reconfigure`` in the runtime's
+``planning_pool`` (``settings.planning_workers`` threads, paced to ``settings.planning_duty`` of
+the wall time when its jobs run back to back: ``server.live.pacing``), ``/plan`` in its
+``batch_pool`` (``settings.batch_workers``), so that a plan of seconds never holds up the
+millisecond requests. Requests beyond that wait in the pool's queue, holding nothing; one whose
+client left before its turn is dropped from the queue (the awaiting coroutine's cancellation
+cancels the queued job). Request obstacles apply to that request only; without them the live
+world is used as one snapshot.
 
-The handlers return their response model already serialised (:func:`_json`): FastAPI would
-otherwise validate the returned model a second time, in a second thread-pool hop (~0.2 ms of a
-~1 ms ``/reconfigure``). ``response_model`` keeps the documented schema. They take the one
-``RuntimeDep`` and pick the planner, world and settings from it: FastAPI solves every
-dependency on every request (``solve_dependencies`` was ~10 % of the event loop's samples).
+The handlers return their response model already serialised (:func:`_json`), so FastAPI does not
+validate it a second time; ``response_model`` keeps the documented schema. They take the one
+``RuntimeDep`` and pick the planner, world and settings from it.
 """
 
 from __future__ import annotations
@@ -37,10 +29,10 @@ from pydantic import BaseModel
 
 from planner import HybridPlanner, NoCollisionFreeCandidate, PlanResult, UnreachableTarget
 from server.api.schemas import (
+    EventPublic,
     JointChange,
     PathRequest,
     PathResponse,
-    PlanEvent,
     PlanRequest,
     PlanResponse,
     ReconfigureRequest,
@@ -48,7 +40,7 @@ from server.api.schemas import (
     TimingSummary,
 )
 from server.deps import RuntimeDep
-from server.live.planning import request_world
+from server.live.request_obstacles import request_world
 from server.live.state import RobotState
 from server.live.world import World
 from server.settings import Settings
@@ -184,7 +176,7 @@ def _plan(
         q=result.q[idx].tolist(),
         tool=result.tool[idx].tolist(),
         waypoints=result.waypoints.tolist(),
-        events=[PlanEvent(**e.to_dict()) for e in result.events],
+        events=[EventPublic.model_validate(replace(e, id=i)) for i, e in enumerate(result.events, 1)],
         astar_ms=_timing(result.astar_ms),
         omrm_ms=_timing(result.omrm_ms),
         max_tracking_error_m=float(np.max(result.tracking_error)) if len(result.tracking_error) else None,

@@ -50,11 +50,7 @@ def state_message(rt: Runtime, *, seen_path: int, seen_event: int) -> tuple[Stat
         path_version=s.path_version,
         path=None if s.path is None else s.path.tolist(),
         timings=TimingsPublic(astar_ms=s.astar_ms, omrm_ms=s.omrm_ms, clearance_m=s.clearance_m),
-        events=[
-            EventPublic(id=e.id, t=e.t, kind=e.kind, message=e.message, data=e.data)
-            for e in s.events
-            if e.id > seen_event
-        ],
+        events=[EventPublic.model_validate(e) for e in s.events if e.id > seen_event],
     )
     return message, s.path_version != seen_path
 

@@ -22,11 +22,11 @@ from server.api.schemas.common import (
     Vec3,
     Wxyz,
 )
+from server.api.schemas.events import EventPublic
 from server.api.schemas.planning import (
     JointChange,
     PathRequest,
     PathResponse,
-    PlanEvent,
     PlanRequest,
     PlanResponse,
     ReconfigureRequest,
@@ -34,7 +34,7 @@ from server.api.schemas.planning import (
     TimingSummary,
 )
 from server.api.schemas.robot import FkRequest, FkResponse, FramePose, HealthResponse, RobotResponse
-from server.api.schemas.stream import EventPublic, StateMessage, StateTask, TaskStateName, TimingsPublic
+from server.api.schemas.stream import StateMessage, StateTask, TaskStateName, TimingsPublic
 from server.api.schemas.tasks import (
     ControlStats,
     Percentiles,
@@ -42,7 +42,6 @@ from server.api.schemas.tasks import (
     ReplayRequest,
     ScenarioPublic,
     TaskCreate,
-    TaskEventPublic,
     TaskPublic,
 )
 from server.api.schemas.world import (
@@ -90,7 +89,6 @@ __all__ = [
     "PathRequest",
     "PathResponse",
     "Percentiles",
-    "PlanEvent",
     "PlanRequest",
     "PlanResponse",
     "ReconfigureRequest",
@@ -104,7 +102,6 @@ __all__ = [
     "StateTask",
     "Strict",
     "TaskCreate",
-    "TaskEventPublic",
     "TaskPublic",
     "TaskStateName",
     "TimingSummary",

@@ -11,6 +11,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, Field, model_validator
 
 from server.api.schemas.common import MAX_OBSTACLES, JointVector, Strict, Vec3
+from server.api.schemas.events import EventPublic
 from server.api.schemas.world import ObstacleIn, unique_ids
 
 SafetyDistance = Annotated[float, Field(allow_inf_nan=False, ge=0.0, le=0.5)]
@@ -98,16 +99,6 @@ class PlanRequest(_WithObstacles):
     )
 
 
-class PlanEvent(BaseModel):
-    kind: str = Field(
-        description="replan | reconfigure | fallback | hold | resume | slow | goal_reached | failed"
-    )
-    t: float = Field(description="simulated time [s]")
-    step: int = Field(description="planning step (waypoints reached so far)")
-    detail: str
-    time_ms: float = Field(description="compute time of the decision [ms]")
-
-
 class TimingSummary(BaseModel):
     count: int
     median: float | None = None
@@ -124,7 +115,7 @@ class PlanResponse(BaseModel):
     q: list[list[float]] = Field(description="(T, 6) joint trajectory [rad]")
     tool: list[list[float]] = Field(description="(T, 3) tool positions [m]")
     waypoints: list[list[float]] = Field(description="the last A* path (W, 3) [m]")
-    events: list[PlanEvent]
+    events: list[EventPublic] = Field(description="the planner's events, oldest first")
     astar_ms: TimingSummary
     omrm_ms: TimingSummary
     max_tracking_error_m: float | None = Field(

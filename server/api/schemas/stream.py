@@ -6,15 +6,9 @@ from typing import Literal
 
 from pydantic import BaseModel, Field
 
+from server.api.schemas.events import EventPublic
+
 TaskStateName = Literal["idle", "running", "holding", "done", "failed", "stopped"]
-
-
-class EventPublic(BaseModel):
-    id: int
-    t: float = Field(description="server monotonic time [s]")
-    kind: str
-    message: str
-    data: dict | None = None
 
 
 class StateTask(BaseModel):
@@ -47,4 +41,4 @@ class StateMessage(BaseModel):
     path_version: int
     path: list[list[float]] | None = Field(None, description="A* waypoints [m]; absent when unchanged")
     timings: TimingsPublic
-    events: list[EventPublic]
+    events: list[EventPublic] = Field(description="events this client has not seen yet, oldest first")

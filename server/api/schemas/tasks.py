@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, Field
 
 from server.api.schemas.common import JointVector, Strict, Vec3
+from server.api.schemas.events import EventPublic
 from server.api.schemas.planning import SafetyDistance, TimingSummary
 
 TaskRunState = Literal["running", "holding", "done", "failed", "stopped"]
@@ -35,17 +36,6 @@ class TaskCreate(Strict):
     )
 
 
-class TaskEventPublic(BaseModel):
-    kind: str = Field(
-        description="planner: replan, reconfigure, fallback, hold, resume, slow, goal_reached, failed; "
-        "service: started, feed_stale, resync, stopped"
-    )
-    t: float = Field(description="seconds since the task started")
-    detail: str
-    time_ms: float = Field(0.0, description="compute time of the decision [ms]")
-    data: dict | None = None
-
-
 class TaskPublic(BaseModel):
     id: str
     state: TaskRunState
@@ -63,7 +53,7 @@ class TaskPublic(BaseModel):
     astar_ms: TimingSummary
     omrm_ms: TimingSummary
     min_clearance_m: float | None = Field(description="smallest planner clearance seen [m]")
-    events: list[TaskEventPublic] = Field(description="the most recent events, oldest first")
+    events: list[EventPublic] = Field(description="the most recent events, oldest first")
 
 
 class ScenarioPublic(BaseModel):
