@@ -12,18 +12,19 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import fields
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 from numba import njit, prange
 
 from planner.errors import InvalidInput
-from planner.kinematics.factored import _tool_point, sweep_tables
+from planner.kinematics.factored import SweepTables, _tool_point, sweep_tables
 from planner.robot import RobotModel, load_robot
 
 from .core import ConfigurationDatabase
 from .header import DEFAULT_CELL_M, DEFAULT_STEP_DEG, DEFAULT_SUBCELLS, PRUNE_RULES, DatabaseHeader
-from .pruning import _pruned_by, prune_tables
+from .pruning import PruneTables, _pruned_by, prune_tables
 
 log = logging.getLogger(__name__)
 
@@ -172,6 +173,106 @@ def _check_cell(cell: float) -> float:
     return float(cell)
 
 
+@dataclass(frozen=True)
+class _BinGrid:
+    """The (rho, z) binning: cells of side ``cell`` [m] split into ``subcells`` x ``subcells``.
+
+    One empty cell of margin on every side; ``z0`` [m], the grid's lowest z, is a multiple of
+    the cell side.
+    """
+
+    cell: float
+    z0: float
+    n_rho: int
+    n_z: int
+    subcells: int
+
+    @property
+    def fine(self) -> float:
+        """Sub-cell side [m]."""
+        return self.cell / self.subcells
+
+    @property
+    def n_sub(self) -> int:
+        """Number of sub-cells."""
+        return self.n_rho * self.n_z * self.subcells * self.subcells
+
+
+def _bin_grid(tables: SweepTables, cell: float, subcells: int) -> _BinGrid:
+    """The binning that covers every tool point of the sweep."""
+    ext = _extent_kernel(tables.A, tables.b)
+    z0 = math.floor(float(ext[:, 1].min()) / cell) * cell - cell
+    n_rho = math.floor(float(ext[:, 0].max()) / cell) + 2
+    n_z = math.floor((float(ext[:, 2].max()) - z0) / cell) + 2
+    return _BinGrid(cell=cell, z0=z0, n_rho=n_rho, n_z=n_z, subcells=subcells)
+
+
+def _sweep_keys(
+    tables: SweepTables, grid: _BinGrid, prune: dict[str, bool], pt: PruneTables, bar: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every configuration's sub-cell key (-1 when pruned), in row blocks of 1 % of the sweep.
+
+    Returns:
+        keys (m^2,) int32, per-row stats (m, 3) [m] (max rho, min z, max z of the kept
+        configurations; NaN rows have none) and per-row counts (m, 3) of the configurations
+        each rule dropped, with m = n^2.
+    """
+    m = tables.n * tables.n
+    pt_tuple = tuple(getattr(pt, f.name) for f in fields(pt))
+    keys = np.empty(m * m, dtype=np.int32)
+    stats = np.empty((m, 3))
+    counts = np.zeros((m, 3), dtype=np.int64)
+    rows_per_call = max(1, m // 100)
+    for r0 in range(0, m, rows_per_call):
+        r1 = min(m, r0 + rows_per_call)
+        _key_kernel(
+            tables.A, tables.b, keys, r0, r1, grid.fine, grid.subcells, grid.z0, grid.n_rho, grid.n_z,
+            stats, counts, prune["plane"], prune["self"], prune["singular"], pt_tuple,
+        )  # fmt: skip
+        if bar is not None:
+            bar.update((r1 - r0) * m)
+    if bar is not None:
+        bar.close()
+    return keys, stats, counts
+
+
+def _sort_by_subcell(keys: np.ndarray, n_sub: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Counting sort of the kept configurations by sub-cell: per-block histograms, prefix sums,
+    stable scatter.
+
+    Returns:
+        configs (N, 4) uint8 grid indices of joints 2..5, grouped by sub-cell; sub_start
+        (n_sub + 1,) int64, sub-cell s holding ``configs[sub_start[s]:sub_start[s + 1]]``; and
+        the configurations per sub-cell (n_sub,) int64.
+    """
+    n_blocks = int(min(n * n, 16))
+    hist = _histogram_kernel(keys, n_sub, n_blocks)
+    per_sub = hist.sum(axis=0, dtype=np.int64)
+    sub_start = np.zeros(n_sub + 1, dtype=np.int64)
+    np.cumsum(per_sub, out=sub_start[1:])
+    cursor = sub_start[:-1][None, :] + np.cumsum(hist, axis=0, dtype=np.int64) - hist
+    del hist
+    configs = np.empty((int(sub_start[-1]), 4), dtype=np.uint8)
+    _scatter_kernel(keys, cursor, n, configs)
+    return configs, sub_start, per_sub
+
+
+def _stored_positions(
+    configs: np.ndarray, sub_start: np.ndarray, tables: SweepTables, grid: _BinGrid, quantum: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stored tool-point offsets (2, N) int32 (rho, z in units of ``quantum`` [m] from their
+    cell's centre), azimuths (N,) [rad] and each cell's worst rounding error [m]."""
+    N = configs.shape[0]
+    offsets = np.empty((2, N), dtype=np.int32)
+    psi = np.empty(N)
+    S = grid.subcells
+    worst = _position_kernel(
+        configs, sub_start, tables.A, tables.b, tables.n, S * S, grid.n_z, grid.z0, grid.cell, quantum,
+        offsets, psi,
+    )  # fmt: skip
+    return offsets, psi, worst
+
+
 def build_database(
     robot: str | RobotModel,
     step_deg: float = DEFAULT_STEP_DEG,
@@ -206,57 +307,19 @@ def build_database(
     t_start = time.perf_counter()
     tables = sweep_tables(model, step_deg)
     n = tables.n
-    m = n * n
-    swept = m * m
+    swept = n**4
     prune = {"plane": bool(prune_plane), "self": bool(prune_self), "singular": bool(prune_singular)}
     pt = prune_tables(model, tables)
-    pt_tuple = tuple(getattr(pt, f.name) for f in fields(pt))
-
-    # Grid: one empty cell of margin on every side, z0 a multiple of zeta.
-    ext = _extent_kernel(tables.A, tables.b)
-    z0 = math.floor(float(ext[:, 1].min()) / cell) * cell - cell
-    n_rho = math.floor(float(ext[:, 0].max()) / cell) + 2
-    n_z = math.floor((float(ext[:, 2].max()) - z0) / cell) + 2
-    S = subcells
-    fine = cell / S
-    n_sub = n_rho * n_z * S * S
-
-    keys = np.empty(swept, dtype=np.int32)
-    stats = np.empty((m, 3))
-    counts = np.zeros((m, 3), dtype=np.int64)
+    grid = _bin_grid(tables, cell, subcells)
     bar = _progress_bar(progress, total=swept, desc=f"db {model.name} eta={step_deg:g}deg")
-    rows_per_call = max(1, m // 100)
-    for r0 in range(0, m, rows_per_call):
-        r1 = min(m, r0 + rows_per_call)
-        _key_kernel(
-            tables.A, tables.b, keys, r0, r1, fine, S, z0, n_rho, n_z, stats, counts,
-            prune["plane"], prune["self"], prune["singular"], pt_tuple,
-        )  # fmt: skip
-        if bar is not None:
-            bar.update((r1 - r0) * m)
-    if bar is not None:
-        bar.close()
+    keys, stats, counts = _sweep_keys(tables, grid, prune, pt, bar)
     pruned = dict(zip(PRUNE_RULES, (int(c) for c in counts.sum(axis=0)), strict=True))
-
-    # Counting sort by sub-cell: per-block histograms, prefix sums, stable scatter.
-    n_blocks = int(min(m, 16))
-    hist = _histogram_kernel(keys, n_sub, n_blocks)
-    per_sub = hist.sum(axis=0, dtype=np.int64)
-    sub_start = np.zeros(n_sub + 1, dtype=np.int64)
-    np.cumsum(per_sub, out=sub_start[1:])
-    cursor = sub_start[:-1][None, :] + np.cumsum(hist, axis=0, dtype=np.int64) - hist
-    del hist
-    N = int(sub_start[-1])
-    configs = np.empty((N, 4), dtype=np.uint8)
-    _scatter_kernel(keys, cursor, n, configs)
-    del keys, cursor
-    offsets = np.empty((2, N), dtype=np.int32)
-    psi = np.empty(N)
+    configs, sub_start, per_sub = _sort_by_subcell(keys, grid.n_sub, n)
+    del keys
+    N = configs.shape[0]
+    S = grid.subcells
     quantum = cell / 2.0**32
-    worst = _position_kernel(
-        configs, sub_start, tables.A, tables.b, n, S * S, n_z, z0, cell, quantum, offsets, psi
-    )
-
+    offsets, psi, worst = _stored_positions(configs, sub_start, tables, grid, quantum)
     alive = np.isfinite(stats[:, 0])  # rows with at least one survivor
     build_s = time.perf_counter() - t_start
     header = DatabaseHeader(
@@ -270,9 +333,9 @@ def build_database(
         pruned=pruned,
         swept=swept,
         configurations=N,
-        z0_m=float(z0),
-        n_rho=int(n_rho),
-        n_z=int(n_z),
+        z0_m=float(grid.z0),
+        n_rho=int(grid.n_rho),
+        n_z=int(grid.n_z),
         subcells=S,
         rho_max_m=float(stats[alive, 0].max()) if N else 0.0,
         z_min_m=float(stats[alive, 1].min()) if N else 0.0,

@@ -24,7 +24,7 @@ from planner.robot import RobotModel
 #   joint 1 turns the arm about the base z axis, which changes no z coordinate.
 # * Self-collision: capsules on frames >= 1 all turn rigidly with joint 1, so their mutual
 #   distances do not change; capsules on frame 0 (the base) must be symmetric about the z axis
-#   (checked in _prune_tables), so their distances to the rest do not change either.
+#   (checked in _check_base_capsules), so their distances to the rest do not change either.
 # * Singularity: turning the whole arm rotates every Jacobian column by the same rotation R;
 #   J' = blockdiag(R, R) J and det blockdiag(R, R) = 1.
 #
@@ -104,18 +104,13 @@ def _joint_columns(T: np.ndarray, origin: np.ndarray, axis: np.ndarray) -> np.nd
     return np.concatenate([np.cross(J[:, :3, 3], z), z], axis=1)
 
 
-def prune_tables(robot: RobotModel, tables: SweepTables) -> PruneTables:
-    """Everything the pruning kernel needs, from the two small tables.
+def _check_base_capsules(robot: RobotModel) -> None:
+    """Self-checked capsules on the base frame must lie on the z axis (theta1 invariance).
 
     Raises:
-        InvalidInput: a self-checked capsule on the base frame that is not on the z axis (its
-            distances would change with theta1, so the theta1 = 0 sweep could not stand in).
+        InvalidInput: one does not.
     """
-    if tables.lower is None or tables.upper is None:
-        raise InvalidInput("prune_tables needs the frame tables of sweep_tables(), not a loaded database's")
-    lower, upper = tables.lower, tables.upper
-    frame = robot.capsule_frame
-    ca, cb, cr = robot.capsule_a, robot.capsule_b, robot.capsule_radius
+    frame, ca, cb = robot.capsule_frame, robot.capsule_a, robot.capsule_b
     paired = np.zeros(robot.n_capsules, dtype=bool)
     paired[robot.self_pairs.reshape(-1)] = True
     off_axis = (frame == 0) & paired
@@ -125,18 +120,20 @@ def prune_tables(robot: RobotModel, tables: SweepTables) -> PruneTables:
             f"robot {robot.name!r}: base-frame capsules {np.flatnonzero(off_axis).tolist()} are not on the z axis; "
             "self-collision pruning of the theta1 = 0 sweep needs them rotationally symmetric"
         )
-    lo = np.flatnonzero(frame <= 3)  # capsules on the (theta2, theta3) table
-    hi = np.flatnonzero(frame >= 3)  # capsules on the (theta4, theta5) table
-    wr = np.flatnonzero(frame >= 4)  # the wrist group
-    lo_a, lo_b = _segments(lower, frame[lo], ca[lo], cb[lo])
-    hi_a, hi_b = _segments(upper, frame[hi] - 3, ca[hi], cb[hi])
-    pos_lo = {int(k): j for j, k in enumerate(lo)}
-    pos_hi = {int(k): j for j, k in enumerate(hi)}
-    pos_wr = {int(k): j for j, k in enumerate(wr)}
 
-    below = (np.minimum(lo_a[..., 2], lo_b[..., 2]) - cr[lo]) < robot.mounting_plane_z
-    plane_bad23 = (below & robot.plane_checked[lo]).any(axis=1)
 
+def _positions(indices: np.ndarray) -> dict[int, int]:
+    """Capsule index -> its position in ``indices``."""
+    return {int(k): j for j, k in enumerate(indices)}
+
+
+def _split_self_pairs(
+    robot: RobotModel, pos_lo: dict[int, int], pos_hi: dict[int, int], pos_wr: dict[int, int]
+) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int]]]:
+    """The self pairs by table: (P23, 2) positions among the capsules on frames <= 3 (both
+    there), (P45, 2) positions among those on frames >= 3 (both there), and the mixed pairs as
+    (low capsule index, position among the wrist capsules), sorted."""
+    frame = robot.capsule_frame
     pairs_lo, pairs_hi, mixed = [], [], []
     for j, k in robot.self_pairs.tolist():
         if max(frame[j], frame[k]) <= 3:
@@ -146,31 +143,32 @@ def prune_tables(robot: RobotModel, tables: SweepTables) -> PruneTables:
         else:
             low, wrist = (j, k) if frame[j] < frame[k] else (k, j)
             mixed.append((low, pos_wr[wrist]))
+    mixed.sort()
     pl = np.array(pairs_lo, dtype=np.int64).reshape(-1, 2)
     ph = np.array(pairs_hi, dtype=np.int64).reshape(-1, 2)
-    self_bad23 = _pairs_collide(lo_a, lo_b, cr[lo], pl)
-    self_bad45 = _pairs_collide(hi_a, hi_b, cr[hi], ph)
+    return pl, ph, mixed
 
-    w_a, w_b = hi_a[:, [pos_hi[int(k)] for k in wr]], hi_b[:, [pos_hi[int(k)] for k in wr]]
-    m = tables.A.shape[0]
-    if wr.size:
-        centre = 0.5 * (w_a.mean(axis=1) + w_b.mean(axis=1))
-        reach = (
-            np.maximum(
-                np.linalg.norm(w_a - centre[:, None], axis=2), np.linalg.norm(w_b - centre[:, None], axis=2)
-            )
-            + cr[wr]
+
+def _wrist_sphere(w_a: np.ndarray, w_b: np.ndarray, w_r: np.ndarray, m: int) -> np.ndarray:
+    """(m, 4) bounding sphere (centre in frame 3, radius) [m] of the wrist capsules (m, W, 3)."""
+    if not w_r.size:
+        return np.zeros((m, 4))
+    centre = 0.5 * (w_a.mean(axis=1) + w_b.mean(axis=1))
+    reach = (
+        np.maximum(
+            np.linalg.norm(w_a - centre[:, None], axis=2), np.linalg.norm(w_b - centre[:, None], axis=2)
         )
-        sphere = np.concatenate([centre, reach.max(axis=1, keepdims=True)], axis=1)
-    else:
-        sphere = np.zeros((m, 4))
-    mixed.sort()
-    low_caps = sorted({low for low, _ in mixed})
-    low_pos = [pos_lo[k] for k in low_caps]
-    mix_start = np.searchsorted([low for low, _ in mixed], [*low_caps, robot.n_capsules]).astype(np.int64)
-    mix_wrist = np.array([w for _, w in mixed], dtype=np.int64)
+        + w_r
+    )
+    return np.concatenate([centre, reach.max(axis=1, keepdims=True)], axis=1)
 
-    # Singularity minors, in frame-3 coordinates.
+
+def _singularity_minors(
+    robot: RobotModel, lower: np.ndarray, upper: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The (m, 15) signed 4x4 minors of M's columns 0..3 and 2x2 minors of its columns 4..5,
+    in frame-3 coordinates (see the comment above)."""
+    m = lower.shape[0]
     inv3 = np.linalg.inv(lower[:, 3])
     cols = [_joint_columns(inv3 @ lower[:, i], robot.joint_origin[i], robot.joint_axis[i]) for i in range(3)]
     cols.append(
@@ -184,27 +182,54 @@ def prune_tables(robot: RobotModel, tables: SweepTables) -> PruneTables:
         rest = [i for i in range(6) if i not in (r, s_)]
         det23[:, p] = (-1.0) ** (r + s_ + 1) * np.linalg.det(M23[:, rest])
         det45[:, p] = M45[:, r, 0] * M45[:, s_, 1] - M45[:, s_, 0] * M45[:, r, 1]
+    return det23, det45
 
-    out = PruneTables(
-        plane_bad23=plane_bad23,
-        self_bad23=self_bad23,
-        self_bad45=self_bad45,
+
+def prune_tables(robot: RobotModel, tables: SweepTables) -> PruneTables:
+    """Everything the pruning kernel needs, from the two small tables.
+
+    Raises:
+        InvalidInput: a self-checked capsule on the base frame that is not on the z axis (its
+            distances would change with theta1, so the theta1 = 0 sweep could not stand in).
+    """
+    if tables.lower is None or tables.upper is None:
+        raise InvalidInput("prune_tables needs the frame tables of sweep_tables(), not a loaded database's")
+    lower, upper = tables.lower, tables.upper
+    _check_base_capsules(robot)
+    frame = robot.capsule_frame
+    ca, cb, cr = robot.capsule_a, robot.capsule_b, robot.capsule_radius
+    lo = np.flatnonzero(frame <= 3)  # capsules on the (theta2, theta3) table
+    hi = np.flatnonzero(frame >= 3)  # capsules on the (theta4, theta5) table
+    wr = np.flatnonzero(frame >= 4)  # the wrist group
+    lo_a, lo_b = _segments(lower, frame[lo], ca[lo], cb[lo])
+    hi_a, hi_b = _segments(upper, frame[hi] - 3, ca[hi], cb[hi])
+    below = (np.minimum(lo_a[..., 2], lo_b[..., 2]) - cr[lo]) < robot.mounting_plane_z
+    pos_lo, pos_hi = _positions(lo), _positions(hi)
+    pl, ph, mixed = _split_self_pairs(robot, pos_lo, pos_hi, _positions(wr))
+    w_a, w_b = hi_a[:, [pos_hi[int(k)] for k in wr]], hi_b[:, [pos_hi[int(k)] for k in wr]]
+    m = tables.A.shape[0]
+    low_caps = sorted({low for low, _ in mixed})
+    low_pos = [pos_lo[k] for k in low_caps]
+    det23, det45 = _singularity_minors(robot, lower, upper)
+    return PruneTables(
+        plane_bad23=(below & robot.plane_checked[lo]).any(axis=1),
+        self_bad23=_pairs_collide(lo_a, lo_b, cr[lo], pl),
+        self_bad45=_pairs_collide(hi_a, hi_b, cr[hi], ph),
         wrist_a=np.ascontiguousarray(w_a),
         wrist_b=np.ascontiguousarray(w_b),
         wrist_r=np.ascontiguousarray(cr[wr]),
         wrist_plane=np.ascontiguousarray(robot.plane_checked[wr]),
-        sphere=np.ascontiguousarray(sphere),
+        sphere=np.ascontiguousarray(_wrist_sphere(w_a, w_b, cr[wr], m)),
         low_a=np.ascontiguousarray(lo_a[:, low_pos].reshape(m, len(low_pos), 3)),
         low_b=np.ascontiguousarray(lo_b[:, low_pos].reshape(m, len(low_pos), 3)),
         low_r=np.ascontiguousarray(cr[low_caps]) if low_caps else np.zeros(0),
-        mix_start=mix_start,
-        mix_wrist=mix_wrist,
+        mix_start=np.searchsorted([low for low, _ in mixed], [*low_caps, robot.n_capsules]).astype(np.int64),
+        mix_wrist=np.array([w for _, w in mixed], dtype=np.int64),
         det23=det23,
         det45=det45,
         plane_z=float(robot.mounting_plane_z),
         det_min=float(robot.singularity_det_min),
     )
-    return out
 
 
 @njit(cache=True, inline="always")
