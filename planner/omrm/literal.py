@@ -1,4 +1,4 @@
-"""Algorithm 1 as written, the benchmark's reference for :func:`planner.omrm.reconfigure`."""
+"""Algorithm 1 as written: the reference :func:`planner.omrm.reconfigure` is checked against."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def reconfigure_literal(
 ) -> OMRMResult:
     """Algorithm 1 as written: full argsort by RMSE, FCL on each ranked candidate in turn.
 
-    The benchmark's reference. Uses only ``options.safety_distance`` and
+    The reference of the fast search (tests and benchmarks). Uses only ``options.safety_distance`` and
     ``options.verify_start``: no conservative layer, no refinement, no transition check,
     no orientation cone. FCL checks obstacles, self-collision and the mounting plane.
     """

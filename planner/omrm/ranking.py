@@ -1,13 +1,12 @@
 """The RMSE ranking of Algorithm 1: joint angles moved near the current configuration, the
 RMSE of every candidate, and the candidates handed out in the strict order (RMSE, index).
 
-The literal algorithm sorts all C candidates (C reaches ~15,000 on the 4 deg database);
-OMRM only needs the first few in the usual case and an unknown number in the hard one, so
+The literal algorithm sorts all C candidates; OMRM only needs the first few in the usual case and an unknown number in the hard one, so
 :class:`LazyRanking` distributes the keys once into monotone buckets (O(C)) and sorts a
 bucket only when the walk down the ranking reaches it. The order is exactly that of a
 stable argsort of the keys (ties broken by index; infinite keys are never handed out),
 which tests/test_omrm.py checks. :func:`select_next` (a bounded heap, or an introselect for
-large k) hands out the next k in the same order; the fallback planner uses it.
+large k) hands out the next k in the same order.
 
 Angles: every joint is moved to the 2 pi-equivalent angle nearest the current one that lies
 within the joint limits (a candidate with no such angle gets an infinite key); joints beyond

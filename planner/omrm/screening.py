@@ -1,17 +1,16 @@
 """Walk down OMRM's RMSE ranking and screen the candidates with the conservative layer.
 
-Algorithm 1 checks the ranked candidates for collision one after the other. In the hard
-queries the first few hundred to few thousand candidates collide with their body (the
-waypoint's natural configuration family is the one in the obstacle), so the cost of that
-walk decides OMRM's tail latency. :class:`Screener` does it in one compiled loop per
+Algorithm 1 checks the ranked candidates for collision one after the other; in hard queries
+most of the first ranks collide with their body (the waypoint's natural configuration family
+is the one in the obstacle). :class:`Screener` walks the ranking in one compiled loop per
 returned candidate: the next index of the ranking (the fused RMSE/top-k pass first, then a
 :class:`planner.omrm.ranking.LazyRanking` sorted a bucket at a time), the joint angles moved
-near the current configuration, the capsule segments, layer (a) of
-:mod:`planner.collision` with the ``HINTS`` last distinct colliding capsule-obstacle pairs
-tried first, the most recent first (then ``_classify_hinted``: same verdicts, usually one
-pair per colliding candidate instead of all of them plus the self pairs), and the orientation cone. It stops at the first candidate
-layer (a) does not prove colliding and hands it out with its verdict and the pairs left
-open for FCL; the caller decides it (FCL when AMBIGUOUS) and asks for the next one.
+near the current configuration, the capsule segments, layer (a) of :mod:`planner.collision`
+with the ``HINTS`` last distinct colliding capsule-obstacle pairs tried first, the most
+recent first (then ``_classify_hinted``, with the same verdicts), and the orientation cone.
+It stops at the first candidate layer (a) does not prove colliding and hands it out with its
+verdict and the pairs left open for FCL; the caller decides it (FCL when AMBIGUOUS) and asks
+for the next one.
 
 The order is exactly the literal ranking (RMSE, then database index), so the first
 FCL-free candidate is the literal algorithm's answer (tests/test_omrm.py).

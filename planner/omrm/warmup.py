@@ -1,10 +1,10 @@
 """Load every compiled kernel OMRM can reach, so that no query pays for it.
 
-numba loads a kernel from its on-disk cache on its first call in a process (tens of ms; seconds
-when it has to compile), and which kernels a query reaches depends on its scene: the lazy
-ranking past the first batch, walk samples that FCL decides, the coarse transition check after
-a failed refinement, the literal reference. A query that is the first to reach one pays for the
-load (a 49 ms first run in the comparison benchmark). :func:`warm_up` calls each of them once
+numba loads a kernel from its on-disk cache (or compiles it) on its first call in a process,
+and which kernels a query reaches depends on its scene: the lazy ranking past the first batch,
+walk samples that FCL decides, the coarse transition check after a failed refinement, the
+literal reference. A query that is the first to reach one pays for the load. :func:`warm_up`
+calls each of them once
 on a small scene of its own; :data:`KERNELS` lists them (tests/test_omrm.py checks, in a fresh
 process, that every one is loaded afterwards).
 """
@@ -37,9 +37,9 @@ from .literal import reconfigure_literal
 from .options import CandidateSource, OMRMOptions
 from .search import reconfigure
 
-# (module, kernel) of every compiled function OMRM (the lazy ranking's buckets included: the
-# screening switches to them past the first batch), its literal reference and the fallback's
-# ranking calls reach from Python.
+# (module, kernel) of every compiled function that OMRM (the lazy ranking's buckets included:
+# the screening switches to them past the first batch), its literal reference, free_candidates
+# and select_next reach from Python.
 KERNELS = (
     ("planner.database.query", "_query_kernel"),
     ("planner.database.query", "_joints_kernel"),
@@ -107,7 +107,7 @@ def warm_up(db: CandidateSource, safety_distance: float = 0.02) -> float:
     screen = Screener(robot, cands.index, cands.joints, q, ob, d_s, 1, None)
     while screen.next(8) >= 0:  # past the first batch: the lazy ranking's buckets
         pass
-    key = np.linspace(1.0, 0.0, 80)  # the fallback's ranking calls, both sizes
+    key = np.linspace(1.0, 0.0, 80)  # select_next, both sizes (free_candidates takes the small one)
     select_next(key, -math.inf, -1, 4)
     select_next(key, -math.inf, -1, 70)
     q2 = np.clip(q + 0.1, robot.lower, robot.upper)

@@ -34,13 +34,10 @@ zeta (1 cm on the default database) from the target. Two refinements, both compi
 
   What it cannot do: when a constraint's gradient has no component in the null space of
   the position task, the target is not reachable at the clearance goal in that
-  configuration family, and the result stays above ``tol_m`` (in the benchmark's
-  ``box-at-wrist2-right`` the forearm's clearance of a box holds it 1.05 mm off with the
-  1 mm goal, 0.25 mm with a 0.25 mm goal: OMRM makes that second pass; otherwise the caller
-  tries the next candidate).
+  configuration family, and the result stays above ``tol_m`` (OMRM then makes a second
+  pass with a smaller clearance goal, or tries the next candidate).
   The transition from the current configuration is not part of the problem; the caller
-  checks it afterwards (constraining transition samples as well worked on one benchmark
-  scene but cost 1-5 ms per candidate with forward-difference gradients).
+  checks it afterwards.
 
   The caller still checks the result (layer (a) and FCL on the pairs it leaves open, and
   the transition): the refinement only proposes.

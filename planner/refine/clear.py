@@ -114,8 +114,8 @@ def _constraint(c, segs, cap_radius, plane_checked, plane_z, self_pairs, ob, saf
 def _constraints_all(segs, cap_radius, plane_checked, plane_z, self_pairs, ob, safety, cutoff, value):  # type: ignore[no-untyped-def]
     """value[c] = :func:`_constraint` (c, ...) for every c, in one loop per kind of constraint.
 
-    The same numbers; one call per constraint unpacked the obstacle arrays every time, which
-    made a full evaluation ~8 us instead of ~1 us.
+    The same numbers as :func:`_constraint`; the obstacle arrays are unpacked once, not
+    once per constraint.
     """
     kind, center, rot, half, radius, bound, seg_a, seg_b = ob
     K = segs.shape[0]
