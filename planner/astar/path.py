@@ -38,6 +38,37 @@ class PathResult:
     expanded: int
 
 
+def _spacing_bounds(
+    grid: GridSpec, delta_lower: float | None, delta_upper: float | None
+) -> tuple[float, float]:
+    """(delta_lower, delta_upper) [m] with their defaults (cell / 2, cell).
+
+    Raises:
+        InvalidInput: delta_upper not a finite length > 0, or delta_lower outside [0, delta_upper / 2].
+    """
+    upper = grid.cell if delta_upper is None else float(delta_upper)
+    lower = upper / 2.0 if delta_lower is None else float(delta_lower)
+    if not math.isfinite(upper) or upper <= 0.0:
+        raise InvalidInput(f"delta_upper must be a finite length > 0 [m], got {delta_upper!r}")
+    if not math.isfinite(lower) or not 0.0 <= lower <= upper / 2.0:
+        raise InvalidInput(
+            f"delta_lower must be in [0, delta_upper / 2] = [0, {upper / 2.0}] m so that even splits meet "
+            f"both bounds, got {delta_lower!r}"
+        )
+    return lower, upper
+
+
+def _grid_polyline(grid: GridSpec, start: np.ndarray, goal: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """The polyline (V, 3) [m] ``[start, centre(cell_0), ..., centre(cell_M-1), goal]`` of an A*
+    cell path (M, 3), without a cell centre that coincides with the start or the goal."""
+    # one cell: the straight segment stays in it (a cube is convex), skip the detour via its centre
+    poly = np.vstack([start, goal] if len(cells) == 1 else [start, grid.center_of(cells), goal])
+    step = np.linalg.norm(np.diff(poly, axis=0), axis=1)
+    keep = np.ones(len(poly), dtype=bool)
+    keep[1:-1] = (step[:-1] > 1e-12) & (step[1:] > 1e-12)  # a start or goal right on its cell centre
+    return poly[keep]
+
+
 def plan_path(
     grid: GridSpec,
     occupied: np.ndarray,
@@ -89,24 +120,11 @@ def plan_path(
     t0 = time.perf_counter()
     occ = _occupied(occupied, _grid(grid).shape)
     start, goal = _point("start_m", start_m), _point("goal_m", goal_m)
-    upper = grid.cell if delta_upper is None else float(delta_upper)
-    lower = upper / 2.0 if delta_lower is None else float(delta_lower)
-    if not math.isfinite(upper) or upper <= 0.0:
-        raise InvalidInput(f"delta_upper must be a finite length > 0 [m], got {delta_upper!r}")
-    if not math.isfinite(lower) or not 0.0 <= lower <= upper / 2.0:
-        raise InvalidInput(
-            f"delta_lower must be in [0, delta_upper / 2] = [0, {upper / 2.0}] m so that even splits meet "
-            f"both bounds, got {delta_lower!r}"
-        )
+    lower, upper = _spacing_bounds(grid, delta_lower, delta_upper)
     s = _endpoint("start_m", grid, occ, start)
     g = _endpoint("goal_m", grid, occ, goal)
     cells, expanded = _search(occ, s, g)
-    # one cell: the straight segment stays in it (a cube is convex), skip the detour via its centre
-    poly = np.vstack([start, goal] if len(cells) == 1 else [start, grid.center_of(cells), goal])
-    step = np.linalg.norm(np.diff(poly, axis=0), axis=1)
-    keep = np.ones(len(poly), dtype=bool)
-    keep[1:-1] = (step[:-1] > 1e-12) & (step[1:] > 1e-12)  # a start or goal right on its cell centre
-    poly = poly[keep]
+    poly = _grid_polyline(grid, start, goal, cells)
     if shortcut:
         poly = poly[_shortcut_kernel(occ, grid.origin, grid.cell, np.ascontiguousarray(poly), SEGMENT_EPS)]
     waypoints = _resample(grid, occ, poly, lower, upper)
