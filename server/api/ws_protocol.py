@@ -1,11 +1,10 @@
 """uvicorn's WebSocket protocol with bounded per-connection send buffering (:func:`bounded_ws_protocol`).
 
 A client that reads nothing makes the server's sends pile up: in the kernel's socket send buffer
-(on Linux autotuned up to ``net.ipv4.tcp_wmem``'s max, 4 MiB here) and then in the transport's
-own write buffer. At ``/ws/state``'s ~50 kB/s that took minutes to fill on loopback, so the
-"closed after ``ws_send_timeout_s`` of blocked sends" rule never fired in practice, and each such
-connection held megabytes. Here every WebSocket connection to one of ``bounded_paths``
-(``/ws/state``) gets, when it is accepted,
+(autotuned up to ``net.ipv4.tcp_wmem``'s max on Linux) and then in the transport's own write
+buffer, so without a bound the "closed after ``ws_send_timeout_s`` of blocked sends" rule of
+``/ws/state`` would take very long to fire, and each such connection would hold megabytes. Every
+WebSocket connection to one of ``bounded_paths`` (``/ws/state``) gets, when it is accepted,
 
 - ``SO_SNDBUF`` = ``send_buffer_bytes`` on the server's side of the socket (Linux doubles it for
   its bookkeeping and stops autotuning it), and
@@ -15,12 +14,13 @@ connection held megabytes. Here every WebSocket connection to one of ``bounded_p
 so a send blocks once about ``3 * send_buffer_bytes`` plus the client's receive window are
 queued, and the route's timeout then applies. The feed (``/ws/obstacles``) keeps the kernel's
 buffers: its acks are written by the loop that applies its frames, and a client slow to read
-them must not hold up the world (at 4,000 frames/s, 64 KiB of acks is ~0.3 s).
+them must not hold up the world.
 
 Closing such a client: uvicorn's ``send`` waits for room before it writes the close frame, which
-never comes. :meth:`send` writes the close frame anyway (a few bytes past the high-water mark)
-and, if the connection is still open ``ABORT_AFTER_S`` later (the client still reads nothing,
-so the closing handshake cannot finish), aborts it: its buffers are freed.
+never comes. :meth:`BoundedWebSocketProtocol.send` writes the close frame anyway (a few bytes
+past the high-water mark) and, if the connection is still open ``ABORT_AFTER_S`` later (the
+client still reads nothing, so the closing handshake cannot finish), aborts it: its buffers are
+freed.
 """
 
 from __future__ import annotations

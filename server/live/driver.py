@@ -61,13 +61,22 @@ class SimulatedArm:
             self._advance()
             return self._q.copy()
 
-    def command(self, q_target: np.ndarray) -> None:
-        target = np.asarray(q_target, dtype=np.float64)
+    def _checked(self, q: object, what: str, is_: str) -> np.ndarray:
+        """``q`` as (n,) [rad], checked finite and within the joint limits (``what`` names it in messages).
+
+        Raises:
+            InvalidInput: wrong length, non-finite or outside the joint limits.
+        """
+        target = np.asarray(q, dtype=np.float64)
         r = self._robot
         if target.shape != (r.n_joints,) or not np.all(np.isfinite(target)):
-            raise InvalidInput(f"joint target must be {r.n_joints} finite angles [rad]; got {target!r}")
+            raise InvalidInput(f"{what} must be {r.n_joints} finite angles [rad]; got {target!r}")
         if np.any(target < r.lower) or np.any(target > r.upper):
-            raise InvalidInput(f"joint target {target.tolist()} is outside the joint limits")
+            raise InvalidInput(f"{what} {target.tolist()} {is_} outside the joint limits")
+        return target
+
+    def command(self, q_target: np.ndarray) -> None:
+        target = self._checked(q_target, "joint target", "is")
         with self._lock:
             self._advance()
             self._target = target.copy()
@@ -83,12 +92,7 @@ class SimulatedArm:
         Raises:
             InvalidInput: wrong length, non-finite or outside the joint limits.
         """
-        target = np.asarray(q, dtype=np.float64)
-        r = self._robot
-        if target.shape != (r.n_joints,) or not np.all(np.isfinite(target)):
-            raise InvalidInput(f"joint angles must be {r.n_joints} finite angles [rad]; got {target!r}")
-        if np.any(target < r.lower) or np.any(target > r.upper):
-            raise InvalidInput(f"joint angles {target.tolist()} are outside the joint limits")
+        target = self._checked(q, "joint angles", "are")
         with self._lock:
             self._t = self._clock()
             self._q = target.copy()

@@ -1,13 +1,10 @@
 """A thread pool that leaves the interpreter lock to others part of the time (:class:`PacedThreadPool`).
 
-The one-shot planning routes (``/path``, ``/reconfigure``) run in such a pool. Under saturating
-load its thread would otherwise hold the interpreter lock nearly all the time, and the control
-loop's thread, which needs it for ~2 ms every 10-20 ms, waits behind it: with the lean load
-generator the service answered 1.4x the requests/s of before and the control period's p99 went
-from 32 to 64 ms (target 40; median of 3 runs 65 ms unpaced, 43 ms at duty 0.6, for 370 and
-280 requests/s). Pacing bounds the pool's share instead: after a job of ``t`` s
-the next one starts no sooner than ``t * (1 / duty - 1)`` s later (at most ``max_rest_s``). A
-request arriving at an idle pool starts at once; only back-to-back jobs are spaced.
+The one-shot planning routes (``/path``, ``/reconfigure``) run in such a pool, so that under
+saturating load its threads do not hold the interpreter lock the control loop's thread needs
+every tick. Pacing bounds the pool's share of the wall time: after a job of ``t`` s the next one
+starts no sooner than ``t * (1 / duty - 1)`` s later (at most ``max_rest_s``). A request arriving
+at an idle pool starts at once; only back-to-back jobs are spaced.
 """
 
 from __future__ import annotations

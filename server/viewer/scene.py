@@ -1,15 +1,14 @@
 """The 3D viewer (viser): the one module that owns the viser server. It draws, it plans nothing.
 
 What it shows, refreshed by its own thread at ``rate_hz`` (off the request path):
-- the robot from our URDF (its cylinder visuals), posed from :class:`~server.live.state.RobotState`;
-  one scene node per URDF link whose pose we set inside ``server.atomic()`` (cheaper than
-  ``ViserUrdf.update_cfg``, see NOTES.md);
+- the robot from our URDF (its cylinder visuals), posed from :class:`~server.live.state.RobotState`:
+  one scene node per URDF link, all posed inside one ``server.atomic()`` block;
 - optionally the collision capsules (``RobotModel.capsule_*``), attached to their links so
   they cost nothing per frame;
 - the obstacles of the :class:`~server.live.world.World` when its version changes (people — capsules,
   or ids containing "person"/"human" — red and translucent);
 - the A* path (a spline through the waypoints) with start and goal markers;
-- a translucent ghost of an old configuration for ~1 s after a reconfiguration
+- a translucent ghost of an old configuration for ``FLASH_S`` [s] after a reconfiguration
   (:meth:`Viewer.flash_reconfiguration`, also triggered by ``reconfigure`` events).
 
 GUI: a draggable goal gizmo (written to :class:`~server.live.state.OperatorInputs`), start / stop task
@@ -163,7 +162,7 @@ class Viewer:
     def flash_reconfiguration(
         self, q_old: object, q_new: object, link_names: tuple[str, ...] | None = None
     ) -> None:
-        """Show ``q_old`` as a translucent ghost for ~1 s while the robot moves to ``q_new``.
+        """Show ``q_old`` as a translucent ghost for ``FLASH_S`` [s] while the robot moves to ``q_new``.
 
         Args:
             q_old, q_new: (n,) [rad]; ``q_new`` is drawn by the live robot as the state follows it.
