@@ -17,13 +17,10 @@ Two layers (section IV of the paper decides collisions with FCL; we add a fast p
       obstacles, whose FCL distance is exact), or an exact self / plane collision.
     - ``AMBIGUOUS``: anything in between; only FCL decides these.
 
-    Why the asymmetric margins: FCL's GJK distance for boxes and cylinders is the distance of
-    two attained witness points, so it never underestimates, but it stops early and
-    overestimates by up to 0.3 mm near contact and 1.3 mm at 0.2-2 m (measured on 1,700
-    random capsule-box/cylinder pairs; capsule and sphere pairs are exact). FCL therefore
-    agrees with every FREE verdict (lb <= true <= FCL), and with every COLLIDING verdict as
-    long as its error stays below HIT_MARGIN_M (2 mm). tests/test_collision.py checks both
-    with hypothesis.
+    The margins are asymmetric because FCL's GJK distance for boxes and cylinders (the
+    distance of two attained witness points) never underestimates but may overestimate: FCL
+    agrees with every FREE verdict (lb <= true <= FCL), and with every COLLIDING verdict while
+    its overestimate stays below HIT_MARGIN_M. tests/test_collision.py checks both.
 
 (b) Exact checks with python-fcl for the final decision (the paper's d(M(θ), O^T)):
     :class:`FclChecker` keeps one ``fcl.CollisionObject`` per robot capsule and updates their
@@ -38,18 +35,16 @@ Obstacles per control tick: pack them once, ``ob = ObstacleSet.from_obstacles(ob
 and pass ``ob`` to every call of the tick (:func:`motion_free`, :func:`free_config`,
 :meth:`FclChecker.is_free`, :func:`planner.omrm.reconfigure`, ...). Every function also
 accepts a plain list, but then validates and packs it on every call and builds its FCL
-objects again (an ObstacleSet builds them once, on first use): measured with two obstacles,
-44 us to pack, +70 us on ``is_free``, +55 us on ``motion_free``, +110 us on ``reconfigure``.
-:func:`free_config` gives ``is_free``'s verdict with layer (a) first (about 5 us instead of
-90 us when layer (a) decides, which it does for most configurations).
+objects again (an ObstacleSet builds them once, on first use). :func:`free_config` gives
+``is_free``'s verdict with layer (a) first and calls FCL only where layer (a) is undecided.
 
 Modules, in data-flow order (each imports only from those above it; this package re-exports
 the names the rest of the planner uses):
 
 - :mod:`~planner.collision.obstacle_set`: :class:`ObstacleSet`, obstacle validation,
   :func:`check_safety`;
-- :mod:`~planner.collision.fk`: the robot's kernel arrays and the compiled forward kinematics
-  of its capsules;
+- :mod:`~planner.collision.fk`: re-exports the compiled capsule forward kinematics of
+  :mod:`planner.kinematics.capsules` (the robot's kernel arrays, :func:`forward`);
 - :mod:`~planner.collision.bounds`: the compiled kernels of layer (a) (pair bounds, verdicts);
 - :mod:`~planner.collision.conservative`: layer (a) on configurations and segments;
 - :mod:`~planner.collision.fcl_checker`: layer (b), :class:`FclChecker`, and :func:`free_config`;

@@ -237,8 +237,8 @@ class ConfigurationDatabase:
     def warm_up(self) -> float:
         """Run the query kernels once, so that numba has loaded (or compiled) them; returns the seconds it took.
 
-        The first query in a process otherwise pays that (about 0.15 s with numba's cache, several
-        seconds without). Cheap after the first call. The service calls it at start-up (through
+        The first query in a process otherwise pays for loading (or compiling) them. Cheap after
+        the first call. The service calls it at start-up (through
         :func:`~planner.database.load_database`).
         """
         h = self._header

@@ -13,9 +13,8 @@ File layout (little-endian)::
         b (n^2, 4) float64, offsets (2, N) int32, psi (N,) float64
 
 Integrity: the header has its own digest; the data section is hashed with xxh3_128, streamed
-in 16 MiB blocks over the memory map at load (xxh3 runs at several GB/s, so checking the
-440 MB default file costs well under a second; the page-cache read dominates). A file whose size differs from
-the header's layout is reported as truncated (or as having trailing bytes).
+in 16 MiB blocks over the memory map at load. A file whose size differs from the header's
+layout is reported as truncated (or as having trailing bytes).
 
 This module knows bytes and arrays, not robots: matching a file to a robot is
 :mod:`planner.database.storage`'s job.

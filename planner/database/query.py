@@ -60,8 +60,8 @@ class Candidates:
     """The stored configurations that reach one tool position.
 
     A query finds ``index`` and ``error``; ``q`` is computed from them on first access (and
-    kept). Writing C x 5 angles takes about as long as the query itself at ~8,000 candidates,
-    so a caller that needs only some candidates, or works from the grid indices
+    kept): for many candidates, writing C x 5 angles is comparable to the query itself, so a
+    caller that needs only some candidates, or works from the grid indices
     (``db.configs[index]``) and ``theta1 = atan2(y, x) - db.psi[index]``, skips it; a caller
     that reads ``q`` at once pays what an eager query would have (the query prefetches the
     data ``q`` needs).
@@ -110,9 +110,8 @@ def _empty(reason: str) -> Candidates:
 def _prefetch_intrinsic(typingctx, arr, i):  # type: ignore[no-untyped-def]
     """Ask the CPU to fetch the cache line of ``arr[i]`` (1D array), without waiting for it.
 
-    A query reads ~100 short runs scattered over a 440 MB file; asking for them all at once,
-    before the loops that use them, takes about a tenth off a query (llvm.prefetch: read,
-    keep in all cache levels).
+    A query reads many short runs scattered over a large file; it asks for them all at once,
+    before the loops that use them (llvm.prefetch: read, keep in all cache levels).
     """
     if not isinstance(arr, types.Array) or arr.ndim != 1 or not isinstance(i, types.Integer):
         return None
@@ -226,8 +225,7 @@ def _query_kernel(  # type: ignore[no-untyped-def]
     Output order: the inside runs, then the kept border configurations, each in storage order.
 
     The joint angles are :func:`_joints_kernel`'s job, when asked for; ``psi`` (N,) [rad] and
-    ``words`` are only prefetched here for it (a query mostly waits on memory, so this makes
-    ``q`` right after the query cost no more than computing it inside the query did).
+    ``words`` are only prefetched here for it (a query mostly waits on memory).
     """
     rho = math.sqrt(x * x + y * y)
     start, end, cell_of, inside, m, n_in, n_bd = _segments(

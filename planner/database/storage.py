@@ -72,7 +72,7 @@ def load_database(
         step_deg: eta [deg] the file must have (``None``: any).
         cell: zeta [m] the file must have (``None``: any).
         warm_up: run :meth:`ConfigurationDatabase.warm_up`, so that the first query does not pay
-            for loading the compiled kernel (about 0.15 s once per process; microseconds after).
+            for loading the compiled kernel (once per process).
 
     Raises:
         DatabaseMismatch: the header was written for another robot, kinematics (hash), eta, zeta

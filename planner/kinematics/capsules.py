@@ -2,9 +2,10 @@
 
 :func:`robot_arrays` packs a :class:`planner.robot.RobotModel` once (cached per model) for the
 kernels; :func:`forward` and :func:`segments` give the capsule axis segments (N, K, 2, 3) [m]
-(the same numbers as :func:`planner.kinematics.capsule_segments`). The inlined kernels
-``_joint_step``, ``_chain``, ``_capsule_segment`` and ``_place_segments`` are the building
-blocks of every other compiled kernel of the package. Base frame, metres, radians.
+(within 1e-12 m of :func:`planner.kinematics.chain.capsule_segments`; the product is taken in
+another order). The inlined kernels ``_joint_step``, ``_chain``, ``_capsule_segment`` and
+``_place_segments`` are the building blocks of the compiled collision and refinement kernels.
+Base frame, metres, radians.
 """
 
 from __future__ import annotations
@@ -124,6 +125,7 @@ def _chain(origins, axes, q, F):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def _fk_kernel(origins, axes, cap_frame, cap_a, cap_b, tool_T, Q, segs, tool, tool_z):  # type: ignore[no-untyped-def]
+    """For each configuration of Q (N, n) [rad]: segs (N, K, 2, 3), tool (N, 3) [m], tool_z (N, 3)."""
     N = Q.shape[0]
     n = origins.shape[0]
     K = cap_frame.shape[0]
@@ -155,7 +157,7 @@ def _fast_configurations(q: object, n: int) -> np.ndarray:
 def forward(robot: RobotModel, q: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Compiled FK: capsule segments (N, K, 2, 3) [m], tool points (N, 3) [m], tool z axes (N, 3).
 
-    Same numbers as :func:`planner.kinematics.capsule_segments` and ``tool_transform``.
+    Within 1e-12 m of :func:`planner.kinematics.chain.capsule_segments` and ``tool_transform``.
     """
     Q = _fast_configurations(q, robot.n_joints)
     ra = robot_arrays(robot)
@@ -188,6 +190,7 @@ def _capsule_segment(F, cap_frame, cap_a, cap_b, k, segs):  # type: ignore[no-un
 
 @njit(cache=True, inline="always")
 def _place_segments(origins, axes, cap_frame, cap_a, cap_b, q, F, segs):  # type: ignore[no-untyped-def]
+    """F (n + 1, 4, 4) = base_T_frame of q (n,) [rad], and segs[0] (K, 2, 3) [m] = its capsule axes."""
     _chain(origins, axes, q, F)
     for k in range(cap_frame.shape[0]):
         _capsule_segment(F, cap_frame, cap_a, cap_b, k, segs)

@@ -34,9 +34,9 @@ recomputed every control tick:
 - **A steady threshold.** The checks grow each person by the largest ``S_static`` it had
   over the last ``hold_s`` seconds (the speed limit uses the current one). A hovering hand's
   tremor, or motion-capture noise, makes its measured approach speed flip between 0 and a
-  few cm/s from frame to frame, and ``S_h = v_h (T_r + T_s)`` with it (by 3-6 cm on
-  hover-near-path): without the hold the grown obstacles breathe at the frame rate and a
-  configuration near the threshold passes and fails by turns.
+  few cm/s from frame to frame, and ``S_h = v_h (T_r + T_s)`` with it: without the hold the
+  grown obstacles breathe at the frame rate and a configuration near the threshold passes
+  and fails by turns.
 - **Hysteresis** (:mod:`planner.hybrid`). A reconfiguration picks its configuration with
   ``hysteresis_m`` more clearance than the trigger requires (else at the trigger), so the
   arm stays in the new configuration family while it remains safe; it returns to the

@@ -149,7 +149,7 @@ def _sampled_copies(
     times = np.arange(n + 1) * dt
     positions = ob.position + times[:, None] * ob.velocity  # (n + 1, 3)
     decimals = _decimals(dt)
-    # The constructor, not dataclasses.replace (3x slower); tests check no field is lost.
+    # The constructor rather than dataclasses.replace, which is slower; tests check no field is lost.
     return [
         Obstacle(
             id=f"{ob.id}@{_time_label(t, decimals)}",
