@@ -12,13 +12,20 @@ is never commanded (the arm holds and says why). The same loop serves the online
 (one call per control tick with the newest world) and the batch :meth:`HybridPlanner.plan`
 over a scenario.
 
-Modules: :mod:`~planner.hybrid.options` (options, events, results),
-:mod:`~planner.hybrid.planner` (:class:`HybridPlanner`), :mod:`~planner.hybrid.session`
-(:class:`Session`, one control tick per :meth:`Session.step`).
+Modules, upstream first: :mod:`~planner.hybrid.options` (:class:`HybridOptions`),
+:mod:`~planner.hybrid.results` (the one :class:`Event` type, tick and run results),
+:mod:`~planner.hybrid.context` (:class:`PlanningContext`, what a session reads),
+:mod:`~planner.hybrid.tracking` (the eq. 5 step, bounded-speed motion, motion checks),
+:mod:`~planner.hybrid.ahead` (reconfiguring towards a waypoint ahead),
+:mod:`~planner.hybrid.policy` (eq. 5 step, OMRM, fallback or hold; the adaptive hysteresis),
+:mod:`~planner.hybrid.monitor` (the adaptive mode's separation monitoring),
+:mod:`~planner.hybrid.session` (:class:`Session`, one control tick per :meth:`Session.step`),
+:mod:`~planner.hybrid.planner` (:class:`HybridPlanner`: queries, request checks, sessions, plans).
 """
 
 from __future__ import annotations
 
+from .context import PlanningContext
 from .options import MODES, HybridOptions
 from .planner import HybridPlanner
 from .results import EVENT_KINDS, Event, PlanResult, StepResult
@@ -31,6 +38,7 @@ __all__ = [
     "HybridOptions",
     "HybridPlanner",
     "PlanResult",
+    "PlanningContext",
     "Session",
     "StepResult",
 ]

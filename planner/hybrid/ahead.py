@@ -1,11 +1,9 @@
 """Reconfiguring towards a waypoint ahead (adaptive mode of :mod:`planner.hybrid`).
 
 A reconfiguration is a straight joint motion at the joint-speed limit, and the tool point
-covers little of the A* path meanwhile: on hover-near-path each of the adaptive mode's
-reconfigurations spent 0.2-0.6 s moving the wrist while the tool advanced one waypoint. The
-executor may instead ask OMRM for a configuration at a waypoint a few steps ahead, so the
-tool advances along the path during the joint motion and one reconfiguration serves every
-waypoint it skips. This module holds the geometry of that choice; the planner makes the
+covers little of the A* path meanwhile. The executor may instead ask OMRM for a
+configuration at a waypoint a few steps ahead, so the tool advances along the path during
+the joint motion and one reconfiguration serves every waypoint it skips. This module holds the geometry of that choice; the planner makes the
 OMRM queries and checks every motion as it checks any other (OMRM's transition check, then
 the executor's per-tick checks and speed limit).
 
@@ -58,12 +56,13 @@ def path_length(start: np.ndarray, waypoints: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
 
 
-def index_within(start: np.ndarray, waypoints: np.ndarray, k: int, reach_m: float) -> int:
-    """The furthest index j >= k of ``waypoints`` (W, 3) [m] whose path from ``start`` (3,)
-    through ``waypoints[k..j]`` is at most ``reach_m`` [m] long (k itself at least)."""
-    pts = np.vstack([np.asarray(start, dtype=float)[None, :], waypoints[k:]])
-    along = np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))  # (W - k,)
-    return k + max(int(np.searchsorted(along, reach_m, side="right")) - 1, 0)
+def index_within(start: np.ndarray, waypoints: np.ndarray, waypoint_index: int, reach_m: float) -> int:
+    """The furthest index j >= ``waypoint_index`` of ``waypoints`` (W, 3) [m] whose path from
+    ``start`` (3,) through ``waypoints[waypoint_index..j]`` is at most ``reach_m`` [m] long
+    (``waypoint_index`` itself at least)."""
+    pts = np.vstack([np.asarray(start, dtype=float)[None, :], waypoints[waypoint_index:]])
+    along = np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))  # (W - waypoint_index,)
+    return waypoint_index + max(int(np.searchsorted(along, reach_m, side="right")) - 1, 0)
 
 
 def corridor_deviation(
@@ -90,7 +89,7 @@ def choose(
     q: np.ndarray,
     tool: np.ndarray,
     waypoints: np.ndarray,
-    k: int,
+    waypoint_index: int,
     path_k: np.ndarray,
     *,
     pick: Callable[[int], np.ndarray | None],
@@ -101,17 +100,16 @@ def choose(
     queries: int,
     horizon: int,
 ) -> int:
-    """The waypoint index j >= k to reconfigure at, from ``q`` (6,) [rad] with the tool at
-    ``tool`` (3,) [m], given OMRM's transition ``path_k`` (L, 6) [rad] (its answer last, a via
-    configuration before it) for waypoint k of ``waypoints`` (W, 3) [m].
+    """The waypoint index j >= ``waypoint_index`` (k) to reconfigure at, from ``q`` (6,) [rad]
+    with the tool at ``tool`` (3,) [m], given OMRM's transition ``path_k`` (L, 6) [rad] (its
+    answer last, a via configuration before it) for waypoint k of ``waypoints`` (W, 3) [m].
 
     Each pick's score is its expected time to the goal less the part all choices share: the
     joint motion's time (:func:`motion_time`), minus the path from the tool to x_j at full tool
     speed, plus one more reconfiguration (costed as the one at k) when the eq. 5 chain from
     the pick does not stay free for the next ``horizon`` waypoints (to the end of the path when
-    that is nearer). Without that last term the cheapest first motion led into a family that
-    needed two more large reconfigurations on hover-near-path (4.1 s to the goal instead of
-    3.36 s, with 1-3 queries).
+    that is nearer), so that a cheap first motion into a family that soon needs another
+    reconfiguration does not win.
 
     Args:
         pick: OMRM's transition (L, 6) [rad] for waypoint j (straight joint motions through
@@ -137,16 +135,16 @@ def choose(
     t_k = duration(path_k)
 
     def score(q_j: np.ndarray, j: int, t_j: float, beat: float = np.inf) -> float:
-        c = t_j - path_length(tool, waypoints[k : j + 1]) / v
+        c = t_j - path_length(tool, waypoints[waypoint_index : j + 1]) / v
         if c >= beat:
-            return c  # cannot win: skip the chain (about 0.4 ms per waypoint)
+            return c  # cannot win: skip the costly free-run check of the chain
         n = min(len(waypoints) - 1 - j, horizon)
         return c if free_run(q_j, j, n) >= n else c + t_k
 
-    best_j, best = k, score(path_k[-1], k, t_k)
-    tried, t_j = {k}, t_k
+    best_j, best = waypoint_index, score(path_k[-1], waypoint_index, t_k)
+    tried, t_j = {waypoint_index}, t_k
     for _ in range(queries):
-        j = index_within(tool, waypoints, k, v * t_j)
+        j = index_within(tool, waypoints, waypoint_index, v * t_j)
         if j in tried:
             break
         tried.add(j)
@@ -154,7 +152,7 @@ def choose(
         if path is None:
             break
         t_j = duration(path)
-        corridor = np.vstack([np.asarray(tool, dtype=float)[None, :], waypoints[k : j + 1]])
+        corridor = np.vstack([np.asarray(tool, dtype=float)[None, :], waypoints[waypoint_index : j + 1]])
         if max(corridor_deviation(robot, a, b, corridor) for a, b in legs(path)) > corridor_m:
             continue
         c = score(path[-1], j, t_j, best)

@@ -66,6 +66,11 @@ class HybridOptions:
         if self.replan_every < 1 or self.ik_iterations < 1:
             raise InvalidInput("replan_every and ik_iterations must be >= 1")
 
+    @property
+    def inflation(self) -> float:
+        """How far A* inflates every obstacle [m]: ``ee_clearance + safety_distance``."""
+        return self.ee_clearance + self.safety_distance
+
     def with_request(
         self,
         *,

@@ -17,6 +17,7 @@ from planner.errors import InvalidInput, PlannerError, UnreachableTarget
 from planner.obstacles import Obstacle, make_obstacle
 from planner.robot import RobotModel
 
+from .context import PlanningContext
 from .options import HybridOptions
 from .results import PlanResult
 from .session import Session
@@ -54,8 +55,8 @@ class HybridPlanner:
 
     # --- single queries (the service's /path and /reconfigure) -----------------------------
     def inflation(self, options: HybridOptions | None = None) -> float:
-        o = options or self.options
-        return o.ee_clearance + o.safety_distance
+        """How far A* inflates every obstacle [m] (:attr:`HybridOptions.inflation`)."""
+        return (options or self.options).inflation
 
     def path(
         self,
@@ -183,7 +184,8 @@ class HybridPlanner:
         ``keep_history=False`` for sessions that run for as long as a task holds (the service):
         see :class:`Session`.
         """
-        return Session(self, q_start, goal, options or self.options, keep_history=keep_history)
+        context = PlanningContext(self.robot, self.database, self.grid, options or self.options)
+        return Session(context, q_start, goal, keep_history=keep_history)
 
     def plan(
         self,
@@ -204,30 +206,29 @@ class HybridPlanner:
             dt: control period [s].
             max_duration_s: give up (state ``failed``) after this much simulated time [s].
         """
-        s = self.session(q_start, goal, options)
-        times, qs, tools = [0.0], [s.q.copy()], [K.tool_position(self.robot, s.q)[0]]
+        session = self.session(q_start, goal, options)
+        times, qs, tools = [0.0], [session.q.copy()], [session.tool()]
         t = 0.0
-        while t < max_duration_s and s.state not in ("goal_reached", "failed"):
+        while t < max_duration_s and session.state not in ("goal_reached", "failed"):
             t += dt
-            r = s.step(obstacles_at(t), dt, t=t)
+            r = session.step(obstacles_at(t), dt, t=t)
             times.append(t)
             qs.append(r.q.copy())
             tools.append(r.tool)
-        if s.state not in ("goal_reached", "failed"):
-            s._emit("failed", t, f"goal not reached within {max_duration_s} s")
-            s.state = "failed"
+        if session.state not in ("goal_reached", "failed"):
+            session.finish(f"goal not reached within {max_duration_s} s")
         return PlanResult(
             times=np.array(times),
             q=np.array(qs),
             tool=np.array(tools),
-            events=tuple(s.events),
-            reached_goal=s.state == "goal_reached",
-            final_state=s.state,
-            astar_ms=np.array(s.astar_ms),
-            omrm_ms=np.array(s.omrm_ms),
-            tracking_error=np.array(s.tracking_error),
-            waypoints=s.waypoints.copy() if s.waypoints is not None else np.zeros((0, 3)),
-            slowed_ticks=s.slowed_ticks,
-            reconfigurations_avoided=s.reconfigurations_avoided,
-            returns_deferred=s.returns_deferred,
+            events=tuple(session.events),
+            reached_goal=session.state == "goal_reached",
+            final_state=session.state,
+            astar_ms=np.array(session.astar_ms),
+            omrm_ms=np.array(session.omrm_ms),
+            tracking_error=np.array(session.tracking_error),
+            waypoints=session.waypoints.copy() if session.waypoints is not None else np.zeros((0, 3)),
+            slowed_ticks=session.slowed_ticks,
+            reconfigurations_avoided=session.reconfigurations_avoided,
+            returns_deferred=session.returns_deferred,
         )

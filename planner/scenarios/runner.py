@@ -13,7 +13,7 @@ from planner.database import ConfigurationDatabase, ensure_database
 from planner.hybrid import HybridOptions, HybridPlanner, PlanResult
 from planner.robot import load_robot
 from planner.safety.separation import params_from_robot
-from planner.scenarios import load_scenario
+from planner.scenarios.catalog import load_scenario
 from planner.scenarios.schema import Scenario
 from planner.scenarios.verify import separation_check, verify_trajectory
 
