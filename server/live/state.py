@@ -1,7 +1,8 @@
 """Live state shared by the control loop (writer), ``/ws/state`` and the viewer (readers).
 
 :class:`RobotState` holds what the robot is doing: joint angles, the current A* path, the task
-state, the last planning timings and a ring of recent events. :class:`OperatorInputs` holds what
+state, the last planning timings and a ring of recent events (:class:`planner.Event`, numbered
+from 1 and stamped with the monotonic clock). :class:`OperatorInputs` holds what
 a person set in the viewer (goal, safety distance). Both are thread-safe; readers take
 immutable snapshots. ``seq`` / ``path_version`` let readers skip work when nothing changed.
 """

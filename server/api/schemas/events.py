@@ -17,7 +17,7 @@ class EventPublic(BaseModel):
     model_config = ConfigDict(from_attributes=True)
 
     id: int = Field(
-        0, description="position in its stream (/ws/state, a task, a plan), from 1; 0: not numbered"
+        0, description="position in its stream (the /ws/state ring, a task's events, a plan's events), from 1"
     )
     kind: str = Field(
         description="planner: replan, reconfigure, return, fallback, hold, resume, slow, goal_reached, failed; "
