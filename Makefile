@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 PYTEST_ARGS ?=
 
-.PHONY: install lint typecheck test test-all db bench serve browser-deps clean
+.PHONY: install lint typecheck test test-all db bench serve browser-deps clean clean-numba
 
 install: $(STAMP)
 
@@ -48,5 +48,10 @@ serve: install
 bench: install
 	$(VENV)/bin/hybrid-planner bench all --json benchmarks/latest.json --markdown benchmarks/RESULTS.md
 
-clean:
+# numba's on-disk cache (cache=True) is keyed by each kernel's own file, not by the modules it
+# calls into: after moving a compiled function to another module, drop it with `make clean-numba`.
+clean-numba:
+	find planner -name '*.nbi' -delete -o -name '*.nbc' -delete
+
+clean: clean-numba
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

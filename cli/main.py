@@ -84,7 +84,9 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
         for name, summary in scenarios.list_scenarios():
             print(f"{name:20s} {summary}")
         return 0
-    result = scenarios.run_cli(args.name, mode=args.mode, json_path=args.json)
+    from planner.scenarios.runner import run_cli
+
+    result = run_cli(args.name, mode=args.mode, json_path=args.json)
     return 0 if result.get("reached_goal") and result.get("collisions", 1) == 0 else 1
 
 

@@ -43,8 +43,6 @@ the names the rest of the planner uses):
 
 - :mod:`~planner.collision.obstacle_set`: :class:`ObstacleSet`, obstacle validation,
   :func:`check_safety`;
-- :mod:`~planner.collision.fk`: re-exports the compiled capsule forward kinematics of
-  :mod:`planner.kinematics.capsules` (the robot's kernel arrays, :func:`forward`);
 - :mod:`~planner.collision.bounds`: the compiled kernels of layer (a) (pair bounds, verdicts);
 - :mod:`~planner.collision.conservative`: layer (a) on configurations and segments;
 - :mod:`~planner.collision.fcl_checker`: layer (b), :class:`FclChecker`, and :func:`free_config`;

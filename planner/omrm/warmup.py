@@ -53,7 +53,7 @@ KERNELS = (
     ("planner.collision.bounds", "_state_kernel"),
     ("planner.collision.bounds", "_classify_config_kernel"),
     ("planner.collision.bounds", "_classify_kernel"),
-    ("planner.collision.fk", "_fk_kernel"),
+    ("planner.kinematics.capsules", "_fk_kernel"),
     ("planner.collision.fcl_checker", "_capsule_poses_kernel"),
     ("planner.collision.walk", "_coarse_kernel"),
     ("planner.collision.walk", "_motion_kernel"),

@@ -56,6 +56,15 @@ def _urdf_cylinders(robot: RobotModel) -> list[tuple[int, np.ndarray, float, flo
     return out
 
 
+def _link_objects(
+    robot: RobotModel,
+) -> tuple[list[tuple[int, np.ndarray, float, float]], list[fcl.CollisionObject]]:
+    """The URDF's collision cylinders (:func:`_urdf_cylinders`) and one FCL object for each, unposed."""
+    cylinders = _urdf_cylinders(robot)
+    links = [fcl.CollisionObject(fcl.Cylinder(r, ln), fcl.Transform()) for _, _, r, ln in cylinders]
+    return cylinders, links
+
+
 def _is_fixed_descendant(urdf: yourdfpy.URDF, link: str, ancestor: str) -> bool:
     parent_of = {j.child: j for j in urdf.robot.joints}
     while link in parent_of:
@@ -89,8 +98,7 @@ def verify_trajectory(
     max_step_m: float = 0.005,
 ) -> Verification:
     """Count collisions of the executed motion ``q`` (T, 6) at ``times`` (T,) [s]."""
-    cylinders = _urdf_cylinders(robot)
-    links = [fcl.CollisionObject(fcl.Cylinder(r, ln), fcl.Transform()) for _, _, r, ln in cylinders]
+    cylinders, links = _link_objects(robot)
     lever = 1.5  # [m] bound on any arm point's distance from any joint axis (UR10e reach + tool)
     collisions = violations = samples = 0
     min_clear = np.inf
@@ -194,8 +202,7 @@ def separation_check(
     """Check every moving tick of ``q`` (T, 6) at ``times`` (T,) against S_p (see the class)."""
     from planner.safety.separation import separation_margins
 
-    cylinders = _urdf_cylinders(robot)
-    links = [fcl.CollisionObject(fcl.Cylinder(r, ln), fcl.Transform()) for _, _, r, ln in cylinders]
+    cylinders, links = _link_objects(robot)
     frames = K.link_frames(robot, q)
     t_r, t_s = float(params.reaction_time_s), float(params.stopping_time_s)  # type: ignore[attr-defined]
     s_max = float(params.max_stopping_distance_m)  # type: ignore[attr-defined]

@@ -27,7 +27,7 @@ import numpy as np
 from fastapi import APIRouter, Response
 from pydantic import BaseModel
 
-from planner import HybridPlanner, NoCollisionFreeCandidate, PlanResult, UnreachableTarget
+from planner import HybridPlanner, PlanResult
 from server.api.schemas import (
     EventPublic,
     JointChange,
@@ -110,12 +110,8 @@ def _reconfigure(body: ReconfigureRequest, planner: HybridPlanner, world: World)
         transition_check=body.transition_check,
     )
     res = planner.reconfigure(q, np.array(body.position), obstacles, options)
-    if not res.ok or res.q is None:
-        if res.candidates == 0:
-            raise UnreachableTarget(f"position {body.position} m: {res.reason}")
-        raise NoCollisionFreeCandidate(
-            f"{res.reason} ({res.checked} of {res.candidates} candidates examined)"
-        )
+    res.raise_for_failure()
+    assert res.q is not None
     out = ReconfigureResponse(
         q=res.q.tolist(),
         joint_change=JointChange(rmse_rad=res.joint_change_rmse, mean_abs_rad=res.joint_change_mean_abs),
