@@ -13,6 +13,7 @@ from planner import ConfigurationDatabase, RobotModel
 from server import errors
 from server.api.middleware import BodySizeLimit
 from server.api.routes import api_router
+from server.deps import SelectSubprotocol, redact_tokens_in_logs
 from server.runtime import Runtime, open_runtime
 from server.settings import Settings
 
@@ -34,6 +35,8 @@ def create_app(
         start_viewer: default: when ``settings.viewer_port`` is not 0.
         on_ready: called with the runtime once everything is up.
 
+    Its lifespan adds :class:`~server.deps.RedactTokens` to the log handlers (no token in the log).
+
     Raises:
         ValueError: a non-loopback ``settings.host`` without a token.
     """
@@ -42,6 +45,7 @@ def create_app(
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        redact_tokens_in_logs()  # the server's logging is configured by now
         with open_runtime(settings, robot=robot, database=database, start_viewer=start_viewer) as rt:
             app.state.runtime = rt
             if on_ready is not None:
@@ -59,6 +63,7 @@ def create_app(
         allow_methods=["GET", "PUT", "POST", "DELETE"],
         allow_headers=["Authorization", "Content-Type"],
     )
+    app.add_middleware(SelectSubprotocol)
     app.include_router(api_router)
     app.mount("/static", StaticFiles(directory=settings.static_dir), name="static")
     return app

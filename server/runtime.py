@@ -39,6 +39,7 @@ from server.live.state import OperatorInputs, RobotState
 from server.live.tasks import TaskManager
 from server.live.world import World
 from server.settings import Settings
+from server.viewer.gate import GatedViewer
 from server.viewer.scene import Viewer
 
 log = logging.getLogger(__name__)
@@ -114,15 +115,22 @@ def _wire_viewer(viewer: Viewer, rt: Runtime) -> None:
 def _viewer(
     settings: Settings, robot: RobotModel, world: World, state: RobotState, operator: OperatorInputs
 ) -> Viewer:
-    """The viser viewer of the runtime's parts, view-only off loopback (not started)."""
-    return Viewer(
+    """The viser viewer of the runtime's parts behind its gate (not started).
+
+    With controls (goal gizmo, task and replay buttons, safety slider) only on a loopback bind
+    without a token: viser has no authentication, so with a token configured nothing in the
+    viewer may start, stop or change a task, a replay or a setting. Its socket takes only
+    browsers of ``settings.websocket_origins`` (``server.viewer.gate``).
+    """
+    return GatedViewer(
         robot,
         world,
         state,
         operator,
         host=settings.host,
         port=settings.viewer_port,
-        controls=settings.is_loopback,
+        origins=settings.websocket_origins,
+        controls=settings.is_loopback and not settings.token_value,
         scenarios=scenario_names(),
     )
 

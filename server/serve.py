@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import copy
 import signal
 from types import FrameType
 from typing import Any
 
 from server.api.ws_protocol import bounded_ws_protocol
+from server.deps import RedactTokens
 from server.main import create_app
 from server.runtime import Runtime
 from server.settings import Settings
@@ -24,6 +26,17 @@ def uvicorn_options(settings: Settings) -> dict[str, Any]:
         "ws": bounded_ws_protocol(settings.ws_send_buffer_bytes),
         "access_log": settings.access_log,
     }
+
+
+def log_config() -> dict[str, Any]:
+    """uvicorn's logging configuration with :class:`~server.deps.RedactTokens` on every handler."""
+    from uvicorn.config import LOGGING_CONFIG
+
+    config = copy.deepcopy(LOGGING_CONFIG)
+    config["filters"] = {"redact_tokens": {"()": RedactTokens}}
+    for handler in config["handlers"].values():
+        handler["filters"] = ["redact_tokens"]
+    return config
 
 
 def serve(host: str = "127.0.0.1", port: int = 8000, viewer_port: int = 8080, robot: str = "ur5e") -> None:
@@ -56,7 +69,9 @@ def serve(host: str = "127.0.0.1", port: int = 8000, viewer_port: int = 8080, ro
     # viewer's port freed) and then re-raises the signal; exit 0 then instead of dying by it.
     previous = signal.signal(signal.SIGTERM, _exit_cleanly)
     try:
-        uvicorn.run(app, host=host, port=port, log_level="info", **uvicorn_options(settings))
+        uvicorn.run(
+            app, host=host, port=port, log_level="info", log_config=log_config(), **uvicorn_options(settings)
+        )
     finally:
         signal.signal(signal.SIGTERM, previous)
 

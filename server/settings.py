@@ -50,7 +50,9 @@ class Settings(BaseSettings):
         "with 1008 [s]",
     )
     cors_origins: list[str] | None = Field(
-        default=None, description="allowed browser origins; default: only the service's own"
+        default=None,
+        description="browser origins allowed besides the service's own: CORS (default: only the service's "
+        "own) and the Origin of a WebSocket handshake (the viewer's included; always also the service's own)",
     )
     safety_distance_m: float = Field(default=0.02, ge=0.0, le=0.5, description="robot-obstacle clearance [m]")
     control_max_rate_hz: float = Field(
@@ -122,12 +124,28 @@ class Settings(BaseSettings):
     def token_value(self) -> str | None:
         return self.token.get_secret_value() if self.token is not None else None
 
+    def own_origins(self, port: int) -> list[str]:
+        """The origins of this service's listener on ``port``: 127.0.0.1, localhost and ``host`` (not a wildcard)."""
+        hosts = dict.fromkeys(["127.0.0.1", "localhost", self.host])
+        return [
+            f"http://[{h}]:{port}" if ":" in h else f"http://{h}:{port}"
+            for h in hosts
+            if h not in ("0.0.0.0", "::")
+        ]
+
     def allowed_origins(self) -> list[str]:
         """CORS origins: the configured list, or the API's own origins."""
         if self.cors_origins is not None:
             return list(self.cors_origins)
-        hosts = dict.fromkeys(["127.0.0.1", "localhost", self.host])
-        return [f"http://{h}:{self.port}" for h in hosts if h not in ("0.0.0.0", "::")]
+        return self.own_origins(self.port)
+
+    def websocket_origins(self, port: int) -> frozenset[str]:
+        """The ``Origin`` values a WebSocket handshake to the listener on ``port`` may carry.
+
+        Its own origins and ``cors_origins``, lower case without a trailing slash; a handshake
+        without ``Origin`` (not a browser) is allowed by the callers, every other one refused.
+        """
+        return frozenset(o.lower().rstrip("/") for o in (*self.own_origins(port), *(self.cors_origins or ())))
 
     def check_exposure(self) -> None:
         """Refuse a non-loopback bind address without a token.

@@ -1,12 +1,12 @@
 from fastapi import APIRouter, WebSocket
 
-from server.deps import Authorized, SettingsDep, WorldDep
+from server.deps import SettingsDep, WebSocketGuard, WorldDep
 from server.live.ingest import run_feed
 
 router = APIRouter()
 
 
-@router.websocket("/ws/obstacles", dependencies=[Authorized])
+@router.websocket("/ws/obstacles", dependencies=[WebSocketGuard])
 async def obstacle_feed(ws: WebSocket, world: WorldDep, settings: SettingsDep) -> None:
     """The live obstacle feed; protocol in :mod:`server.live.ingest`."""
     await ws.accept()

@@ -18,7 +18,7 @@ import logging
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from server.api.schemas import EventPublic, StateMessage, StateTask, TimingsPublic
-from server.deps import Authorized, RuntimeDep
+from server.deps import RuntimeDep, WebSocketGuard
 from server.runtime import Runtime
 
 router = APIRouter()
@@ -55,7 +55,7 @@ def state_message(rt: Runtime, *, seen_path: int, seen_event: int) -> tuple[Stat
     return message, s.path_version != seen_path
 
 
-@router.websocket("/ws/state", dependencies=[Authorized])
+@router.websocket("/ws/state", dependencies=[WebSocketGuard])
 async def state_stream(ws: WebSocket, rt: RuntimeDep) -> None:
     await ws.accept()
     loop = asyncio.get_running_loop()
