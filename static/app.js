@@ -54,8 +54,12 @@ function show(state) {
 
 function connect() {
   const scheme = location.protocol === "https:" ? "wss" : "ws";
-  const query = token ? `?token=${encodeURIComponent(token)}` : "";
-  const ws = new WebSocket(`${scheme}://${location.host}/ws/state${query}`);
+  // The token rides in a subprotocol (kept out of URLs and logs); the server selects "hybrid-planner".
+  // A token with characters a subprotocol cannot carry goes in ?token= (the server's log redacts it).
+  const asSubprotocol = token && /^[A-Za-z0-9!#$%&'*+\-.^_`|~]+$/.test(token);
+  const query = token && !asSubprotocol ? `?token=${encodeURIComponent(token)}` : "";
+  const url = `${scheme}://${location.host}/ws/state${query}`;
+  const ws = asSubprotocol ? new WebSocket(url, ["hybrid-planner", `bearer.${token}`]) : new WebSocket(url);
   ws.onopen = () => {
     $("conn").textContent = "live";
     $("conn").className = "ok";

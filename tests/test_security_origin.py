@@ -10,6 +10,8 @@ WebSocket clients (the ``websockets`` package); the token-less loopback set-up i
 from __future__ import annotations
 
 import asyncio
+import shutil
+import tempfile
 import time
 from collections.abc import Iterator
 
@@ -201,3 +203,36 @@ def test_on_tokenless_loopback_the_viewer_offers_its_controls() -> None:
         seen = asyncio.run(_viewer_widgets(app.state.runtime.viewer.port))
     assert ("GuiButtonMessage", "Start task") in seen
     assert {kind for kind, _ in seen} & {"GuiSliderMessage", "TransformControlsMessage"}
+
+
+# --- the landing page with a token, in a browser ------------------------------------------------------
+
+CHROMIUM = "/usr/bin/chromium"
+
+
+@pytest.mark.browser
+@pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason=f"{CHROMIUM} is absent: run `make browser-deps`")
+def test_the_landing_page_streams_with_the_token_as_a_subprotocol() -> None:
+    """Chromium fails a handshake whose answer selects no subprotocol: the server must select one."""
+    from playwright.sync_api import sync_playwright
+
+    db = small_database()
+    app = create_app(Settings(token=TOKEN, warm_up=False), robot=db.robot, database=db, start_viewer=False)
+    flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--no-first-run",
+        "--disable-background-networking",
+    ]
+    with ServerThread(app) as srv, sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
+        ctx = p.chromium.launch_persistent_context(
+            profile, executable_path=CHROMIUM, headless=True, args=flags
+        )
+        try:
+            page = ctx.new_page()
+            page.goto(f"{srv.url}/?token={TOKEN}")
+            page.wait_for_function("document.getElementById('conn').textContent === 'live'", timeout=15_000)
+            assert page.locator("#tool").text_content() not in ("", "–")  # state frames arrive
+        finally:
+            ctx.close()

@@ -258,7 +258,7 @@ class GatedViewer(Viewer):
     def __init__(
         self, *args: Any, host: str, port: int, origins: Callable[[int], Collection[str]], **kwargs: Any
     ):
-        super().__init__(*args, host="127.0.0.1", port=free_loopback_port(), **kwargs)
+        super().__init__(*args, host="127.0.0.1", port=0, **kwargs)  # viser's port: picked in start()
         self.gate = ViewerGate(host, port, origins)
 
     @property
