@@ -3,19 +3,26 @@
 Protocol (JSON text frames):
 - client → server: ``{"stamp": s, "obstacles": [...]}`` (the full set) or
   ``{"stamp": s, "upsert": [...], "remove": ["id", ...]}`` (a delta). Obstacles as in ``PUT /obstacles``.
-- server → client: ``{"version": N, "stamp": s, "superseded": k}`` when an update was applied;
-  ``{"error": kind, "detail": ..., "stamp": s|null}`` for a frame that was rejected (the world is
-  unchanged by it).
+- server → client: exactly one answer per frame: either an ack
+  ``{"version": N, "stamp": s, "superseded": k, "stamps": [...]}`` naming the frame's stamp in
+  ``stamps`` (one ack may answer several frames applied together: ``stamps`` lists them oldest
+  first, ``stamp`` is the newest, ``k = len(stamps) - 1``; ``N`` is the world version that holds
+  their effect), or an error ``{"error": kind, "detail": ..., "stamp": s|null}`` for that frame
+  alone (the world is unchanged by it; ``null`` when the frame had no readable stamp).
 
 Rejected without closing: binary frames, frames over ``ws_max_frame_bytes``, malformed JSON,
 schema errors, invalid obstacles, stamps older than the connection's previous frame. Frames over
 the server's hard WebSocket limit (``max_body_bytes``, set on uvicorn) close the connection with
 code 1009 (message too big).
 
-Newest frame wins, without a queue: a reader task validates each frame as it arrives and folds
-it into a single pending update (:meth:`WorldUpdate.then`: a full set replaces what is pending,
-deltas compose, so no upsert or removal is lost); the writer applies whatever is pending. An ack's
-``superseded`` counts the older frames folded into it.
+Newest frame wins, without an unbounded queue: a reader task decodes and validates each frame as
+it arrives and appends it to the connection's pending frames (at most ``MAX_PENDING_FRAMES``;
+when full, the reader stops reading, so only this connection's own frames wait); the writer
+takes every pending frame at once and applies them with :meth:`World.apply_each`: one version
+bump, each frame judged alone against the world the accepted frames before it left. A frame
+that is valid against the world it arrives to is therefore never refused because another frame
+came with it, and an invalid one is refused alone, with its own stamp. The errors of a batch are
+sent before its ack.
 """
 
 from __future__ import annotations
@@ -34,9 +41,10 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 from planner import PlannerError
 from server.api.schemas import FeedAck, FeedFrame
 from server.errors import error_body, summary, validation_errors
-from server.live.world import World, WorldUpdate, build_obstacles
+from server.live.world import World, WorldSnapshot, WorldUpdate, build_obstacles
 
 YIELD_EVERY_S = 0.002  # longest a feed connection's reader runs without letting the event loop go [s]
+MAX_PENDING_FRAMES = 64  # decoded frames a feed connection holds before its reader waits for the writer
 
 
 class FrameRejected(Exception):
@@ -99,44 +107,61 @@ def decode_frame(
     return update, frame.stamp
 
 
-class PendingUpdate:
-    """At most one pending update: a newer frame is folded into it, never queued behind it."""
+class PendingFrames:
+    """The decoded frames not applied yet, oldest first: at most ``limit``; :meth:`put` waits when full."""
 
-    def __init__(self) -> None:
-        self._update: WorldUpdate | None = None
-        self._stamp = 0.0
-        self._folded = 0
-        self._ready = asyncio.Event()
+    def __init__(self, limit: int = MAX_PENDING_FRAMES) -> None:
+        self._frames: list[tuple[WorldUpdate, float]] = []
+        self._limit = limit
+        self._ready = asyncio.Event()  # frames are pending, or closed
+        self._room = asyncio.Event()  # fewer than ``limit`` frames are pending
+        self._room.set()
         self._closed = False
 
-    def put(self, update: WorldUpdate, stamp: float) -> None:
-        if self._update is None:
-            self._update = update
-        else:
-            self._update = self._update.then(update)
-            self._folded += 1
-        self._stamp = stamp
+    async def put(self, update: WorldUpdate, stamp: float) -> None:
+        while len(self._frames) >= self._limit:
+            self._room.clear()
+            await self._room.wait()
+        self._frames.append((update, stamp))
         self._ready.set()
 
     def close(self) -> None:
         self._closed = True
         self._ready.set()
 
-    async def take(self) -> tuple[WorldUpdate, float, int] | None:
-        """The pending update, its newest stamp and how many frames were folded; None when closed."""
-        while self._update is None:
+    async def take(self) -> list[tuple[WorldUpdate, float]] | None:
+        """Every pending frame (update, stamp), oldest first; None when closed and nothing is pending."""
+        while not self._frames:
             if self._closed:
                 return None
             self._ready.clear()
             await self._ready.wait()
-        item = (self._update, self._stamp, self._folded)
-        self._update, self._folded = None, 0
-        return item
+        frames, self._frames = self._frames, []
+        self._room.set()
+        return frames
+
+
+def answers(
+    frames: list[tuple[WorldUpdate, float]],
+    snap: WorldSnapshot | None,
+    errors: tuple[PlannerError | None, ...],
+) -> list[dict]:
+    """The replies to ``frames`` applied together (:meth:`World.apply_each`): the errors, then one ack."""
+    out = [
+        {**error_body(exc), "stamp": stamp}
+        for (_, stamp), exc in zip(frames, errors, strict=True)
+        if exc is not None
+    ]
+    applied = [stamp for (_, stamp), exc in zip(frames, errors, strict=True) if exc is None]
+    if snap is not None and applied:
+        ack = FeedAck(version=snap.version, stamp=applied[-1], superseded=len(applied) - 1, stamps=applied)
+        out.append(ack.model_dump())
+    return out
 
 
 async def run_feed(ws: WebSocket, world: World, *, max_frame_bytes: int) -> None:
     """Serve one accepted feed connection until the client leaves."""
-    pending = PendingUpdate()
+    pending = PendingFrames()
     send_lock = asyncio.Lock()
 
     async def send(body: dict) -> None:
@@ -162,11 +187,11 @@ async def run_feed(ws: WebSocket, world: World, *, max_frame_bytes: int) -> None
                     await send(exc.body)
                     continue
                 last = stamp
-                pending.put(update, stamp)
+                await pending.put(update, stamp)
                 # With frames already buffered receive() returns without suspending, so a flood
                 # would starve the other connections on this loop (/ws/state, HTTP): yield every
                 # YIELD_EVERY_S of reading, not after every frame, so that the frames read in
-                # between are still folded into one update.
+                # between are still applied together.
                 if arrived - last_yield > YIELD_EVERY_S:
                     await asyncio.sleep(0)
                     last_yield = time.monotonic()
@@ -175,14 +200,10 @@ async def run_feed(ws: WebSocket, world: World, *, max_frame_bytes: int) -> None
 
     reader = asyncio.create_task(read())
     try:
-        while (item := await pending.take()) is not None:
-            update, stamp, folded = item
-            try:
-                snap = world.apply(update)
-            except PlannerError as exc:
-                await send({**error_body(exc), "stamp": stamp})
-                continue
-            await send(FeedAck(version=snap.version, stamp=stamp, superseded=folded).model_dump())
+        while (frames := await pending.take()) is not None:
+            snap, errors = world.apply_each([update for update, _ in frames])
+            for body in answers(frames, snap, errors):
+                await send(body)
     except (WebSocketDisconnect, RuntimeError):
         pass  # the client left while we were answering
     finally:

@@ -14,10 +14,10 @@ import logging
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
-from planner import InvalidObstacle, Obstacle, obstacle_from_dict
+from planner import InvalidObstacle, Obstacle, PlannerError, obstacle_from_dict
 from server.errors import UnknownObstacle
 
 MAX_WORLD_OBSTACLES = 64
@@ -159,28 +159,73 @@ class World:
         Raises:
             InvalidObstacle: repeated ids, or more than ``max_obstacles`` afterwards; nothing changes.
         """
+        snap, (error,) = self.apply_each((update,))
+        if error is not None:
+            raise error
+        assert snap is not None
+        return snap
+
+    def apply_each(
+        self, updates: Sequence[WorldUpdate]
+    ) -> tuple[WorldSnapshot | None, tuple[PlannerError | None, ...]]:
+        """Apply ``updates`` in order as if one by one, under one lock hold and one version bump.
+
+        Each update is judged alone against the world the accepted ones before it left; a refused
+        update changes nothing and the next one is judged without it. So the answers are those of
+        applying the updates one at a time, and the result is the world after the last accepted one.
+        The new snapshot's ``feed_stamp`` is the last accepted feed update's, its ``received`` the
+        earliest accepted ``received``.
+
+        Returns:
+            The new snapshot (``None``: every update was refused and nothing changed) and, per
+            update, ``None`` (applied) or the error that refused it (``InvalidObstacle``: repeated
+            ids, or more than ``max_obstacles`` afterwards).
+        """
+        errors: list[PlannerError | None] = []
+        accepted: list[WorldUpdate] = []
+        with self._lock:
+            current = {o.id: o for o in self._snapshot.obstacles}
+            for update in updates:
+                try:
+                    current = self._merged(current, update)
+                except PlannerError as exc:
+                    errors.append(exc)
+                    continue
+                errors.append(None)
+                accepted.append(update)
+            snap = self._swap_locked(current, accepted) if accepted else None
+        return (None if snap is None else self._notify(snap)), tuple(errors)
+
+    def _merged(self, current: Mapping[str, Obstacle], update: WorldUpdate) -> dict[str, Obstacle]:
+        """The obstacles by id after ``update`` on ``current`` (neither is changed).
+
+        Raises:
+            InvalidObstacle: repeated ids in the update, or more than ``max_obstacles`` afterwards.
+        """
         if update.full is not None:
             _check_unique(o.id for o in update.full)
         _check_unique(o.id for o in update.upsert)
-        with self._lock:
-            snap = self._apply_locked(update)
-        return self._notify(snap)
-
-    def _apply_locked(self, update: WorldUpdate) -> WorldSnapshot:
-        old = self._snapshot
-        base = old.obstacles if update.full is None else update.full
+        base = current.values() if update.full is None else update.full
         merged = {o.id: o for o in base if o.id not in update.remove}
         merged.update((o.id, o) for o in update.upsert)
         if len(merged) > self._max:
             raise InvalidObstacle(f"the world would hold {len(merged)} obstacles; at most {self._max}")
-        feed = update.feed_stamp is not None
+        return merged
+
+    def _swap_locked(
+        self, obstacles: Mapping[str, Obstacle], applied: Sequence[WorldUpdate]
+    ) -> WorldSnapshot:
+        """Install ``obstacles`` as the next version after the (non-empty) ``applied`` updates."""
+        old = self._snapshot
+        feed = [u.feed_stamp for u in applied if u.feed_stamp is not None]
+        received = [u.received for u in applied if u.received is not None]
         now = time.monotonic()
         self._snapshot = WorldSnapshot(
             version=old.version + 1,
-            obstacles=tuple(merged.values()),
+            obstacles=tuple(obstacles.values()),
             stamp=now if feed else old.stamp,
-            feed_stamp=update.feed_stamp if feed else old.feed_stamp,
-            received=update.received if update.received is not None else now,
+            feed_stamp=feed[-1] if feed else old.feed_stamp,
+            received=min(received) if received else now,
         )
         return self._snapshot
 
@@ -201,7 +246,9 @@ class World:
         with self._lock:  # check and apply under one lock hold: no race with another remover
             if obstacle_id not in self._snapshot.ids:
                 raise UnknownObstacle(obstacle_id, self._snapshot.ids)
-            snap = self._apply_locked(WorldUpdate(remove=frozenset({obstacle_id})))
+            current = {o.id: o for o in self._snapshot.obstacles}
+            current.pop(obstacle_id)
+            snap = self._swap_locked(current, (WorldUpdate(remove=frozenset({obstacle_id})),))
         return self._notify(snap)
 
     def clear(self) -> WorldSnapshot:

@@ -124,9 +124,16 @@ class FeedFrame(Strict):
 
 
 class FeedAck(BaseModel):
-    version: int = Field(description="world version after this frame")
-    stamp: float = Field(description="stamp of the newest frame folded into this update")
-    superseded: int = Field(0, description="older frames folded into this one since the previous ack")
+    """The answer to the frames applied together in one world version (each frame gets one answer)."""
+
+    version: int = Field(description="world version that holds these frames' effect")
+    stamp: float = Field(description="stamp of the newest frame this ack answers")
+    superseded: int = Field(
+        0, description="older frames this ack answers besides the newest (len(stamps) - 1)"
+    )
+    stamps: list[float] = Field(
+        default_factory=list, description="stamps of every frame this ack answers, oldest first (last: stamp)"
+    )
 
 
 class FeedError(BaseModel):
