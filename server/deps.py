@@ -127,12 +127,13 @@ async def check_origin(ws: WebSocket, settings: SettingsDep) -> None:
     service's own origins and ``cors_origins``). No ``Origin``: a client that is not a
     browser (the feed client, motion capture), allowed.
     """
-    origin = ws.headers.get("origin")
-    if origin is None:
+    origins = ws.headers.getlist("origin")
+    if not origins:
         return
     server = ws.scope.get("server")
     port = int(server[1]) if server and server[1] is not None else settings.port
-    if origin.strip().lower().rstrip("/") in settings.websocket_origins(port):
+    origin = ", ".join(origins)
+    if len(origins) == 1 and origin.strip().lower().rstrip("/") in settings.websocket_origins(port):
         return
     log.warning("WebSocket %s refused: origin %r is not allowed", ws.url.path, origin[:100])
     raise WebSocketException(

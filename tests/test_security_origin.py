@@ -139,6 +139,21 @@ def test_a_foreign_origin_changes_nothing(service: ServiceProcess) -> None:
     assert httpx.get(f"{service.url}/health", timeout=10).json()["world_version"] == before
 
 
+def test_an_origin_in_the_allow_list_is_accepted_on_every_socket() -> None:
+    """``HYBRID_PLANNER_CORS_ORIGINS`` extends the own origins for our sockets and the viewer's."""
+    extra = "http://operator.example:9000"
+    db = small_database()
+    settings = Settings(viewer_port=free_port(), warm_up=False, cors_origins=[extra + "/"])
+    app = create_app(settings, robot=db.robot, database=db)
+    with ServerThread(app) as srv:
+        viewer = f"ws://127.0.0.1:{app.state.runtime.viewer.port}/"
+        for url, subprotocols in ((f"{srv.ws_url}/ws/state", None), (viewer, [VISER_SUBPROTOCOL])):
+            assert asyncio.run(_first_frame(url, origin=extra, subprotocols=subprotocols))[0]
+            with pytest.raises(InvalidStatus) as refused:
+                asyncio.run(_first_frame(url, origin=FOREIGN, subprotocols=subprotocols))
+            assert refused.value.response.status_code == 403
+
+
 # --- the token as a subprotocol, and never in the log ------------------------------------------------
 
 

@@ -113,7 +113,8 @@ class ViewerGate:
         if stopping is not None:
             loop.call_soon_threadsafe(stopping.set)
         thread.join(timeout=10.0)
-        loop.close()
+        if not thread.is_alive():
+            loop.close()
         self._thread = self._loop = self._stopping = None
 
     async def _listen(self) -> Server:
@@ -151,9 +152,10 @@ class ViewerGate:
     async def _process_request(self, conn: ServerConnection, request: Request) -> Response | None:
         if request.headers.get("Upgrade", "").lower() != "websocket":
             return await self._fetch(conn, request)
-        origin = request.headers.get("Origin")
-        if origin is None or _normalise(origin) in self.allowed:
+        origins = request.headers.get_all("Origin")
+        if not origins or (len(origins) == 1 and _normalise(origins[0]) in self.allowed):
             return None
+        origin = ", ".join(origins)
         log.warning("viewer WebSocket refused: origin %r is not allowed", origin[:100])
         return conn.respond(
             http.HTTPStatus.FORBIDDEN,
