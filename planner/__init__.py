@@ -20,6 +20,7 @@ from planner.errors import (
     ScenarioError,
     StartInCollision,
     UnknownRobot,
+    UnknownScenario,
     UnreachableTarget,
 )
 from planner.hybrid import Event, HybridOptions, HybridPlanner, PlanResult, Session, StepResult
@@ -35,7 +36,7 @@ from planner.obstacles import (
 from planner.omrm import OMRMOptions, OMRMResult
 from planner.omrm import warm_up as warm_up_omrm
 from planner.robot import RobotModel, available_robots, load_robot
-from planner.scenarios import Scenario, list_scenarios, load_scenario, scenario_names
+from planner.scenarios import Scenario, list_scenarios, load_scenario, load_shipped_scenario, scenario_names
 
 __all__ = [
     "KINDS",
@@ -67,6 +68,7 @@ __all__ = [
     "StartInCollision",
     "StepResult",
     "UnknownRobot",
+    "UnknownScenario",
     "UnreachableTarget",
     "available_robots",
     "build_database",
@@ -78,6 +80,7 @@ __all__ = [
     "load_database",
     "load_robot",
     "load_scenario",
+    "load_shipped_scenario",
     "make_obstacle",
     "matrix_to_quat",
     "obstacle_from_dict",

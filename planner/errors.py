@@ -63,6 +63,10 @@ class ScenarioError(InvalidInput):
     """A scenario file is missing or does not match the scenario schema."""
 
 
+class UnknownScenario(ScenarioError, LookupError):
+    """A name that is not one of the shipped scenarios (the message lists the shipped names)."""
+
+
 def check_finite(name: str, value: object) -> None:
     """Raise :class:`InvalidInput` naming ``name`` when ``value`` holds NaN or inf."""
     import numpy as np

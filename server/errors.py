@@ -30,6 +30,7 @@ from planner import (
     PlannerError,
     RobotModelError,
     StartInCollision,
+    UnknownScenario,
     UnreachableTarget,
 )
 
@@ -87,6 +88,7 @@ class StartMismatch(ServiceError):
 # Checked in order: the first class the exception is an instance of decides.
 # InvalidInput covers InvalidObstacle, OutsideGrid and ScenarioError; DatabaseError covers DatabaseMismatch.
 STATUS: tuple[tuple[type[Exception], int], ...] = (
+    (UnknownScenario, 404),  # a ScenarioError (InvalidInput): requests name shipped scenarios only
     (InvalidInput, 422),
     (UnreachableTarget, 422),
     (NoCollisionFreeCandidate, 409),

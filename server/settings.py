@@ -9,10 +9,11 @@ from __future__ import annotations
 import ipaddress
 from pathlib import Path
 
-from pydantic import Field, SecretStr
+from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
+MIN_SAFETY_DISTANCE_M = 0.02  # the default safety floor [m]: the paper's d_s
 
 
 class Settings(BaseSettings):
@@ -54,7 +55,16 @@ class Settings(BaseSettings):
         description="browser origins allowed besides the service's own: CORS (default: only the service's "
         "own) and the Origin of a WebSocket handshake (the viewer's included; always also the service's own)",
     )
-    safety_distance_m: float = Field(default=0.02, ge=0.0, le=0.5, description="robot-obstacle clearance [m]")
+    safety_distance_m: float = Field(
+        default=0.02, ge=0.0, le=0.5, description="robot-obstacle clearance of a task by default [m]"
+    )
+    min_safety_distance_m: float = Field(
+        default=MIN_SAFETY_DISTANCE_M,
+        ge=0.0,
+        le=0.5,
+        description="the safety floor: a task (POST /tasks, the viewer) with a smaller safety distance is "
+        "refused [m]; safety_distance_m must not be below it",
+    )
     control_max_rate_hz: float = Field(
         default=200.0,
         gt=0,
@@ -109,6 +119,15 @@ class Settings(BaseSettings):
         default=500, ge=2, le=100_000, description="POST /plan subsamples longer trajectories to this many"
     )
     static_dir: Path = Field(default=STATIC_DIR, description="folder served at / and /static")
+
+    @model_validator(mode="after")
+    def _safety_default_above_floor(self) -> Settings:
+        if self.safety_distance_m < self.min_safety_distance_m:
+            raise ValueError(
+                f"safety_distance_m {self.safety_distance_m:g} m is below the safety floor "
+                f"min_safety_distance_m {self.min_safety_distance_m:g} m: raise it to at least the floor"
+            )
+        return self
 
     @property
     def is_loopback(self) -> bool:

@@ -54,7 +54,12 @@ def _align(x: int, a: int) -> int:
 
 
 def write_file(path: Path, header: DatabaseHeader, arrays: dict[str, np.ndarray]) -> Path:
-    """Write ``header`` and ``arrays`` (every name of :data:`ARRAY_NAMES`) to ``path``, atomically."""
+    """Write ``header`` and ``arrays`` (every name of :data:`ARRAY_NAMES`) to ``path``, atomically.
+
+    The bytes go to a temporary file in ``path``'s folder, are flushed to disk, and the file is
+    renamed over ``path`` (``os.replace``): a reader sees the old file or the new one, never a
+    mix, and a process that memory-mapped the old file keeps its mapping unchanged.
+    """
     arrays = {name: np.ascontiguousarray(arrays[name]) for name in ARRAY_NAMES}
     layout: dict[str, dict[str, Any]] = {}
     offset = 0
@@ -95,6 +100,8 @@ def write_file(path: Path, header: DatabaseHeader, arrays: dict[str, np.ndarray]
             f.write(bytes(data_offset - _PREAMBLE.size - len(text)))
             for c in chunks():
                 f.write(c)
+            f.flush()
+            os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):

@@ -20,7 +20,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from planner import Obstacle, Scenario, load_scenario
+from planner import Obstacle, Scenario, load_shipped_scenario
 from server.live.ingest import FrameRejected, decode_frame
 from server.live.world import World
 
@@ -54,10 +54,14 @@ class ScenarioReplay:
     def start(self, name: str, *, rate_hz: float = 100.0, loop: bool = False) -> Scenario:
         """Replay the shipped scenario ``name`` (replacing a replay in progress).
 
+        ``name`` is checked against the shipped names before anything is read; nothing changes
+        when it is refused.
+
         Raises:
-            ScenarioError: unknown name (the message lists the shipped ones) or a broken file.
+            UnknownScenario: not a shipped name (the message lists the shipped ones).
+            ScenarioError: a broken shipped file.
         """
-        scenario = load_scenario(name)
+        scenario = load_shipped_scenario(name)
         with self._lock:
             self._halt()
             self._scenario, self._rate, self._loop = scenario, float(rate_hz), bool(loop)

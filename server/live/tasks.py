@@ -28,12 +28,13 @@ from typing import Any
 
 import numpy as np
 
-from planner import Event, HybridOptions, HybridPlanner, Session, StepResult, tool_position
+from planner import Event, HybridOptions, HybridPlanner, InvalidInput, Session, StepResult, tool_position
 from server.errors import StartMismatch, TaskConflict, UnknownTask
 from server.live.control import ControlLoop
 from server.live.driver import Driver
 from server.live.state import OperatorInputs, RobotState, TaskState
 from server.live.world import World, WorldSnapshot
+from server.settings import MIN_SAFETY_DISTANCE_M
 
 ACTIVE = ("running", "holding")
 MAX_TASK_EVENTS = 200
@@ -279,7 +280,11 @@ class TaskController:
 
 
 class TaskManager:
-    """Starts, tracks and stops tasks on one arm, one at a time."""
+    """Starts, tracks and stops tasks on one arm, one at a time.
+
+    Every task starts through :meth:`start`, which refuses a safety distance below
+    ``min_safety_distance_m`` [m] (the safety floor) before anything else is checked or moved.
+    """
 
     def __init__(
         self,
@@ -289,9 +294,12 @@ class TaskManager:
         state: RobotState,
         world: World,
         operator: OperatorInputs,
+        *,
+        min_safety_distance_m: float = MIN_SAFETY_DISTANCE_M,
     ):
         self.planner, self.control, self.driver = planner, control, driver
         self.state, self.world, self.operator = state, world, operator
+        self.min_safety_distance_m = float(min_safety_distance_m)
         self._lock = threading.Lock()
         self._tasks: OrderedDict[str, Task] = OrderedDict()
         self._active: Task | None = None
@@ -319,13 +327,15 @@ class TaskManager:
             safety_distance: [m]; default: the operator's (viewer slider / service setting).
 
         Raises:
+            InvalidInput: the safety distance is below the floor (:meth:`check_safety_floor`).
             TaskConflict: a task is active.
             StartMismatch: a real arm is not at ``q_start``.
             InvalidInput, OutsideGrid, UnreachableTarget, NoPath, StartInCollision: the planner's
                 request checks (``HybridPlanner.check_joint_limits``, ``check_start``, ``check_goal``).
         """
-        g = np.asarray(goal, dtype=np.float64).reshape(3)
         safety = self.operator.safety_distance_m if safety_distance is None else safety_distance
+        self.check_safety_floor(safety)
+        g = np.asarray(goal, dtype=np.float64).reshape(3)
         options = self.planner.options.with_request(
             safety_distance=safety,
             max_joint_speed=max_joint_speed,
@@ -365,6 +375,19 @@ class TaskManager:
             self.state.record("task", f"task {task.id} started", {"task": task.id, "goal": g.tolist()})
             self.control.set_controller(TaskController(task, self.planner, self.state, self.control.period))
             return task
+
+    def check_safety_floor(self, safety_distance: float) -> None:
+        """Refuse a safety distance [m] below ``min_safety_distance_m`` (or not a number).
+
+        Raises:
+            InvalidInput: names the floor and the allowed range.
+        """
+        floor = self.min_safety_distance_m
+        if not float(safety_distance) >= floor:
+            raise InvalidInput(
+                f"safety distance {float(safety_distance):g} m is below the safety floor of {floor:g} m "
+                f"(setting min_safety_distance_m); allowed: {floor:g} m or more"
+            )
 
     def _remember(self, task: Task) -> None:
         self._tasks[task.id] = task

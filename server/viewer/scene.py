@@ -14,7 +14,8 @@ What it shows, refreshed by its own thread at ``rate_hz`` (off the request path)
 GUI: a draggable goal gizmo (written to :class:`~server.live.state.OperatorInputs`), start / stop task
 buttons, a safety-distance slider (OperatorInputs: the next task's safety distance), a scenario
 picker with replay / stop buttons, and a collision-geometry toggle. The buttons only call the
-callbacks the app registered (the same functions as ``/tasks`` and ``/replay``). With
+callbacks the app registered (the same functions as ``/tasks`` and ``/replay``); a slider or picker
+value is used only within its range (:mod:`server.viewer.inputs`; the slider starts at the floor). With
 ``controls=False`` (a non-loopback bind: viser has no authentication) the viewer is view-only:
 no gizmo, buttons, slider or picker.
 """
@@ -34,7 +35,9 @@ import viser
 from planner import Obstacle, RobotModel, link_frames
 from server.live.state import OperatorInputs, RobotState
 from server.live.world import World
+from server.settings import MIN_SAFETY_DISTANCE_M
 from server.viewer.geometry import wxyz_from_matrix, z_to
+from server.viewer.inputs import InputChecks
 from server.viewer.robot_visuals import urdf_links
 
 log = logging.getLogger(__name__)
@@ -44,6 +47,7 @@ PERSON_RGB = (220, 50, 50)
 OBSTACLE_RGB = (235, 160, 50)
 CAPSULE_RGB = (60, 200, 120)
 GHOST_RGB = (120, 170, 255)
+SLIDER_MAX_M = 0.2  # the safety-distance slider's top [m]
 
 
 def _is_person(o: Obstacle) -> bool:
@@ -69,10 +73,13 @@ class Viewer:
         rate_hz: float = 30.0,
         controls: bool = True,
         scenarios: tuple[str, ...] | list[str] = (),
+        min_safety_distance_m: float = MIN_SAFETY_DISTANCE_M,
     ):
         self.robot, self.world, self.state, self.operator = robot, world, state, operator
         self.host, self.requested_port, self.period, self.controls = host, port, 1.0 / rate_hz, controls
         self.scenarios = tuple(scenarios)
+        top = max(SLIDER_MAX_M, min_safety_distance_m, operator.safety_distance_m)
+        self.checks = InputChecks(state, (min_safety_distance_m, top), self.scenarios)
         self.server: viser.ViserServer | None = None
         self._attach, self._visuals = urdf_links(robot)
         self._links = tuple(self._visuals)  # links that have something to draw
@@ -118,10 +125,10 @@ class Viewer:
         self._callbacks["stop_replay"].append(callback)
 
     def request_replay(self, name: str | None = None) -> None:
-        """What the "Replay scenario" button does (``name`` default: the picker's choice)."""
+        """What the "Replay scenario" button does (``name`` default: the picker's choice; one of ``scenarios``)."""
         picker = self._nodes.get("scenario")
         choice = name if name is not None else (str(picker.value) if picker is not None else None)
-        if choice:
+        if choice is not None and self.checks.scenario(choice) is not None:
             self._fire("replay", choice)
 
     def request_stop_replay(self) -> None:
@@ -311,32 +318,25 @@ class Viewer:
         with gui.add_folder("Task"):
             start = gui.add_button("Start task", color="green", hint="plan to the goal gizmo and go")
             stop = gui.add_button("Stop task", color="red")
-            slider = gui.add_slider(
-                "Safety distance [m]",
-                min=0.0,
-                max=0.2,
-                step=0.005,
-                initial_value=self.operator.safety_distance_m,
-            )
+            low, high = self.checks.safety_range  # [m]: the safety floor to the top
+            slider = gui.add_slider("Safety distance [m]", low, high, 0.005, self.operator.safety_distance_m)
         start.on_click(lambda _: self.request_start_task())
         stop.on_click(lambda _: self.request_stop_task())
-
-        @slider.on_update
-        def _(_: Any) -> None:
-            self.operator.safety_distance_m = float(slider.value)
-
-        self._nodes["gizmo"] = gizmo
-        self._nodes["slider"] = slider
+        self.checks.bind(
+            slider, self.checks.safety_distance, lambda v: setattr(self.operator, "safety_distance_m", v)
+        )
+        self._nodes.update(gizmo=gizmo, slider=slider)
         if self.scenarios:
             with gui.add_folder("Scenario replay"):
                 picker = gui.add_dropdown("Scenario", self.scenarios, initial_value=self.scenarios[0])
+                self.checks.bind(picker, self.checks.scenario)
                 replay = gui.add_button(
                     "Replay scenario", hint="its obstacles, as a live feed; goal gizmo to its goal"
                 )
                 stop_replay = gui.add_button("Stop replay", hint="the feed goes silent: a running task halts")
             replay.on_click(lambda _: self.request_replay())
             stop_replay.on_click(lambda _: self.request_stop_replay())
-            self._nodes["scenario"] = picker
+            self._nodes.update(scenario=picker, replay=replay)
 
     @property
     def show_collision(self) -> bool:

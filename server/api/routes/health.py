@@ -4,19 +4,22 @@ from server.api.schemas import ControlStats, HealthResponse
 from server.deps import Authorized, ControlDep, RuntimeDep
 
 router = APIRouter(tags=["service"])
+PATH_KEYS = frozenset({"path"})  # summary entries that name a file: never on /health
 
 
 @router.get("/health")
 async def health(rt: RuntimeDep) -> HealthResponse:
     """Liveness and a summary: robot, database, world version, obstacle feed age.
 
-    Answered in the event loop (no worker thread): it only reads snapshots, so a liveness probe
-    does not queue behind the thread pool under load."""
+    Shows no filesystem path, with or without a token (``hybrid-planner db info`` shows the
+    database's file locally). Answered in the event loop (no worker thread): it only reads
+    snapshots, so a liveness probe does not queue behind the thread pool under load."""
     snap = rt.world.snapshot()
+    db = rt.database_summary()
     return HealthResponse(
         status="ok",
         robot=rt.robot.name,
-        database=rt.database_summary(),
+        database=None if db is None else {k: v for k, v in db.items() if k not in PATH_KEYS},
         world_version=snap.version,
         feed_age_s=snap.feed_age(),
         feed_stale=rt.control.feed_stale,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from planner import list_scenarios, load_scenario
+from planner import list_scenarios, load_shipped_scenario
 from server.api.schemas import ReplayPublic, ReplayRequest, ScenarioPublic
 from server.deps import Authorized, ReplayDep
 
@@ -16,7 +16,7 @@ def scenarios() -> list[ScenarioPublic]:
     """Every shipped scenario: goal, start, duration and obstacle ids."""
     out = []
     for name, summary in list_scenarios():
-        sc = load_scenario(name)
+        sc = load_shipped_scenario(name)
         out.append(
             ScenarioPublic(
                 name=name,
@@ -40,7 +40,8 @@ def replay_status(replay: ReplayDep) -> ReplayPublic:
 def start_replay(body: ReplayRequest, replay: ReplayDep) -> ReplayPublic:
     """Replay a shipped scenario's obstacles into the world through the feed's ingestion path.
 
-    Replaces a replay in progress; 422 for an unknown scenario (the message lists the shipped ones).
+    Replaces a replay in progress; 404 for a name that is not a shipped scenario (the message lists
+    the shipped names; no file is opened for it), and the replay in progress goes on.
     After the last event + 1 s the final scene keeps being sent (or the replay loops) until
     ``DELETE /replay``; then the feed goes silent and the watchdog halts a running task.
     """

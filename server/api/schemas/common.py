@@ -56,7 +56,7 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
     code: {"model": ErrorBody, "description": text}
     for code, text in (
         (401, "missing or wrong token (write endpoints, when a token is configured)"),
-        (404, "unknown id or robot"),
+        (404, "unknown id, robot or scenario"),
         (409, "no free configuration or path; the arm is busy"),
         (413, "request body over the limit"),
         (422, "invalid input: the field and the allowed range"),

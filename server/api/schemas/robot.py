@@ -42,7 +42,9 @@ class FkResponse(BaseModel):
 class HealthResponse(BaseModel):
     status: Literal["ok"]
     robot: str
-    database: dict | None = Field(description="database summary (header and sizes); null when none is loaded")
+    database: dict | None = Field(
+        description="database summary (header and sizes, no file path); null when none is loaded"
+    )
     world_version: int
     feed_age_s: float | None
     feed_stale: bool

@@ -10,6 +10,7 @@ from server.api.schemas.common import JointVector, Strict, Vec3
 from server.api.schemas.events import EventPublic
 from server.api.schemas.planning import SafetyDistance, TimingSummary
 
+SCENARIO_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_-]*$"
 TaskRunState = Literal["running", "holding", "done", "failed", "stopped"]
 
 
@@ -68,7 +69,10 @@ class ScenarioPublic(BaseModel):
 
 class ReplayRequest(Strict):
     scenario: str = Field(
-        min_length=1, max_length=200, description="a shipped scenario's name (GET /scenarios)"
+        min_length=1,
+        max_length=64,
+        pattern=SCENARIO_NAME_PATTERN,
+        description="a shipped scenario's name (GET /scenarios): letters, digits, '-' and '_', no path or suffix",
     )
     rate_hz: Annotated[float, Field(allow_inf_nan=False, ge=1.0, le=1000.0)] = Field(
         100.0, description="frames per second"
