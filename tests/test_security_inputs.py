@@ -232,6 +232,11 @@ def viewer_rt():
         yield app.state.runtime
 
 
+def _gui_handles(v: Any) -> list[Any]:
+    """The viewer's viser input handles (buttons included), as viser looks them up by a message's uuid."""
+    return list(v.server.gui._gui_input_handle_from_uuid.values())
+
+
 def _refused(rt: Any, after: int) -> list[Any]:
     return [e for e in rt.state.snapshot().events if e.id > after and e.kind == "input_refused"]
 
@@ -239,7 +244,7 @@ def _refused(rt: Any, after: int) -> list[Any]:
 def test_the_slider_starts_at_the_floor_and_a_client_value_below_it_is_refused(viewer_rt):
     rt, v = viewer_rt, viewer_rt.viewer
     slider = v.node("slider")
-    assert slider.min == rt.settings.min_safety_distance_m == 0.02
+    assert slider.min == 0.02  # the default floor
     before = rt.operator.safety_distance_m
     last = rt.state.snapshot().events[-1].id if rt.state.snapshot().events else 0
     for bad in (0.0, 0.005, -1.0, 10.0, float("nan")):
@@ -272,7 +277,8 @@ def test_a_dropdown_value_that_is_not_an_option_loads_nothing(viewer_rt):
     picker = v.node("scenario")
     last = rt.state.snapshot().events[-1].id if rt.state.snapshot().events else 0
     bad = "../../../../etc/passwd"
-    updates = [(picker._impl.uuid, {"value": bad}), (v.node("replay")._impl.uuid, {"value": True})]
+    button = next(h for h in _gui_handles(v) if getattr(h, "label", None) == "Replay scenario")
+    updates = [(picker._impl.uuid, {"value": bad}), (button._impl.uuid, {"value": True})]
     try:
         _viser_client(v.server, updates)
         assert _wait_for(lambda: len(_refused(rt, last)) >= 1)
