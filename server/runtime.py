@@ -132,6 +132,7 @@ def _viewer(
         origins=settings.websocket_origins,
         controls=settings.is_loopback and not settings.token_value,
         scenarios=scenario_names(),
+        min_safety_distance_m=settings.min_safety_distance_m,
     )
 
 
@@ -154,7 +155,9 @@ def _build(
         max_rate_hz=settings.control_max_rate_hz,
         stale_after_s=settings.stale_after_ms / 1000.0,
     )
-    tasks = TaskManager(planner, control, driver, state, world, operator)
+    tasks = TaskManager(
+        planner, control, driver, state, world, operator, min_safety_distance_m=settings.min_safety_distance_m
+    )
     replay = ScenarioReplay(world, max_frame_bytes=settings.ws_max_frame_bytes)
     with_viewer = start_viewer if start_viewer is not None else settings.viewer_port != 0
     viewer = _viewer(settings, robot, world, state, operator) if with_viewer else None

@@ -173,6 +173,13 @@ def test_a_task_below_the_safety_floor_is_a_422_naming_it_and_the_arm_holds(
     assert r.status_code == 201, r.text
 
 
+def test_a_configured_floor_reaches_post_tasks():
+    with TestClient(make_app(min_safety_distance_m=0.04, safety_distance_m=0.05)) as client:
+        r = client.post("/tasks", json={"goal": GOAL, "safety_distance": 0.03})
+        assert r.status_code == 422 and "0.04 m" in r.json()["detail"], r.text
+        assert client.get("/tasks").json() == []
+
+
 def test_the_default_safety_distance_may_not_be_below_the_floor():
     with pytest.raises(ValueError, match="min_safety_distance_m"):
         Settings(safety_distance_m=0.01)

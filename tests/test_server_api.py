@@ -59,7 +59,7 @@ def test_health(client):
     assert body == {
         "status": "ok",
         "robot": "ur5e",
-        "database": small_database().info(),
+        "database": {k: v for k, v in small_database().info().items() if k != "path"},
         "world_version": 0,
         "feed_age_s": None,
         "feed_stale": False,

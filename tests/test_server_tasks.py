@@ -143,8 +143,8 @@ def test_the_operators_safety_distance_goes_into_the_next_task(client):
     a = client.post("/tasks", json={"goal": GOAL}).json()
     assert a["safety_distance_m"] == 0.05
     client.delete(f"/tasks/{a['id']}")
-    b = client.post("/tasks", json={"goal": GOAL, "safety_distance": 0.01}).json()
-    assert b["safety_distance_m"] == 0.01
+    b = client.post("/tasks", json={"goal": GOAL, "safety_distance": 0.03}).json()
+    assert b["safety_distance_m"] == 0.03
     client.delete(f"/tasks/{b['id']}")
 
 
@@ -166,7 +166,9 @@ def test_scenarios_and_server_side_replay(client):
     assert not stopped["running"]
     r = client.post("/replay", json={"scenario": "no-such-scenario"})
     assert (
-        r.status_code == 422 and r.json()["error"] == "ScenarioError" and "paper-sim-1" in r.json()["detail"]
+        r.status_code == 404
+        and r.json()["error"] == "UnknownScenario"
+        and "paper-sim-1" in r.json()["detail"]
     )
 
 
