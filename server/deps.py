@@ -120,6 +120,12 @@ async def require_token(conn: HTTPConnection, settings: SettingsDep) -> None:
 Authorized = Depends(require_token)
 
 
+def listener_port(scope: Scope, settings: Settings) -> int:
+    """The port the connection came in on (``settings.port`` when the server does not say)."""
+    server = scope.get("server")
+    return int(server[1]) if server and server[1] is not None else settings.port
+
+
 async def check_origin(ws: WebSocket, settings: SettingsDep) -> None:
     """Refuse (close 1008: HTTP 403) a handshake whose ``Origin`` is present and not allowed.
 
@@ -128,14 +134,9 @@ async def check_origin(ws: WebSocket, settings: SettingsDep) -> None:
     browser (the feed client, motion capture), allowed.
     """
     origins = ws.headers.getlist("origin")
-    if not origins:
+    if settings.origin_allowed(origins, listener_port(ws.scope, settings)):
         return
-    server = ws.scope.get("server")
-    port = int(server[1]) if server and server[1] is not None else settings.port
-    origin = ", ".join(origins)
-    if len(origins) == 1 and origin.strip().lower().rstrip("/") in settings.websocket_origins(port):
-        return
-    log.warning("WebSocket %s refused: origin %r is not allowed", ws.url.path, origin[:100])
+    log.warning("WebSocket %s refused: origin %r is not allowed", ws.url.path, ", ".join(origins)[:100])
     raise WebSocketException(
         code=status.WS_1008_POLICY_VIOLATION,
         reason="origin not allowed: add it to HYBRID_PLANNER_CORS_ORIGINS",

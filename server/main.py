@@ -11,7 +11,7 @@ from fastapi.staticfiles import StaticFiles
 
 from planner import ConfigurationDatabase, RobotModel
 from server import errors
-from server.api.middleware import BodySizeLimit
+from server.api.middleware import BodySizeLimit, OriginCheck
 from server.api.routes import api_router
 from server.deps import SelectSubprotocol, redact_tokens_in_logs
 from server.runtime import Runtime, open_runtime
@@ -57,6 +57,7 @@ def create_app(
     app.state.settings = settings  # for server.serve.uvicorn_options before the lifespan has run
     errors.install(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(OriginCheck, settings=settings)
     app.add_middleware(
         CORSMiddleware,
         allow_origins=settings.allowed_origins(),

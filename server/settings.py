@@ -166,6 +166,16 @@ class Settings(BaseSettings):
         """
         return frozenset(o.lower().rstrip("/") for o in (*self.own_origins(port), *(self.cors_origins or ())))
 
+    def origin_allowed(self, origins: list[str], port: int) -> bool:
+        """Whether a request carrying these ``Origin`` header values may reach the listener on ``port``.
+
+        No ``Origin``: a client that is not a browser, allowed. One value: allowed when it is in
+        :meth:`websocket_origins`. Several values: refused.
+        """
+        if not origins:
+            return True
+        return len(origins) == 1 and origins[0].strip().lower().rstrip("/") in self.websocket_origins(port)
+
     def check_exposure(self) -> None:
         """Refuse a non-loopback bind address without a token.
 

@@ -251,3 +251,42 @@ def test_the_landing_page_streams_with_the_token_as_a_subprotocol() -> None:
             assert page.locator("#tool").text_content() not in ("", "–")  # state frames arrive
         finally:
             ctx.close()
+
+
+# --- HTTP requests that may change something ---------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("method", "path", "body"),
+    [
+        ("POST", "/tasks", {"goal": [0.45, 0.25, 0.25]}),
+        (
+            "PUT",
+            "/obstacles",
+            {"obstacles": [{"id": "p", "kind": "sphere", "position": [0.5, 0, 0.3], "radius": 0.1}]},
+        ),
+        ("POST", "/replay", {"scenario": "paper-sim-1"}),
+        ("DELETE", "/tasks/none", None),
+    ],
+)
+def test_a_write_from_a_foreign_origin_is_refused_whatever_its_content_type(method, path, body):
+    with ServerThread(
+        create_app(Settings(), robot=small_database().robot, database=small_database(), start_viewer=False)
+    ) as srv:
+        with httpx.Client(base_url=srv.url, timeout=30) as http:
+            version = http.get("/obstacles").json()["version"]
+            # text/plain needs no CORS preflight: the browser would send it as it is
+            content = None if body is None else msgspec.json.encode(body)
+            for headers in ({"Origin": FOREIGN, "Content-Type": "text/plain"}, {"Origin": FOREIGN}):
+                r = http.request(method, path, content=content, headers=headers)
+                assert r.status_code == 403 and r.json()["error"] == "ForbiddenOrigin", r.text
+            assert http.get("/tasks").json() == [] and not http.get("/replay").json()["running"]
+            assert http.get("/obstacles").json()["version"] == version
+            own = {"Origin": srv.url, "Content-Type": "application/json"}
+            assert http.request(method, path, content=content, headers=own).status_code != 403
+            assert (
+                http.request(
+                    method, path, content=content, headers={"Content-Type": "application/json"}
+                ).status_code
+                != 403
+            )

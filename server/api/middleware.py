@@ -1,4 +1,5 @@
-"""ASGI middleware: a request body size limit (HTTP only; WebSocket frames are limited by the server)."""
+"""ASGI middleware: a request body size limit (HTTP only; WebSocket frames are limited by the server),
+and the ``Origin`` check of every HTTP request that may change something."""
 
 from __future__ import annotations
 
@@ -6,6 +7,39 @@ import json
 
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from server.deps import listener_port
+from server.settings import Settings
+
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+
+
+async def _reply_json(send: Send, status: int, error: str, detail: str) -> None:
+    body = json.dumps({"error": error, "detail": detail}).encode()
+    headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
+    await send({"type": "http.response.start", "status": status, "headers": headers})
+    await send({"type": "http.response.body", "body": body})
+
+
+class OriginCheck:
+    """Answer 403 to a request other than GET/HEAD/OPTIONS whose ``Origin`` is present and not allowed.
+
+    The same rule as the WebSocket handshakes (``Settings.origin_allowed``): a page of another
+    site cannot make the operator's browser start a task, replay or change the world, whatever
+    content type it sends (CORS alone stops only the requests that need a preflight).
+    """
+
+    def __init__(self, app: ASGIApp, settings: Settings):
+        self.app, self.settings = app, settings
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http" and scope["method"] not in SAFE_METHODS:
+            origins = [v.decode("latin-1") for k, v in scope["headers"] if k == b"origin"]
+            if not self.settings.origin_allowed(origins, listener_port(scope, self.settings)):
+                detail = "origin not allowed: add it to HYBRID_PLANNER_CORS_ORIGINS"
+                await _reply_json(send, 403, "ForbiddenOrigin", detail)
+                return
+        await self.app(scope, receive, send)
 
 
 class BodySizeLimit:
@@ -18,10 +52,7 @@ class BodySizeLimit:
         return HTTPException(413, detail=f"request body larger than {self.max_bytes} bytes")
 
     async def _reply_413(self, send: Send) -> None:
-        body = json.dumps({"error": "PayloadTooLarge", "detail": self._too_large().detail}).encode()
-        headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
-        await send({"type": "http.response.start", "status": 413, "headers": headers})
-        await send({"type": "http.response.body", "body": body})
+        await _reply_json(send, 413, "PayloadTooLarge", str(self._too_large().detail))
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
