@@ -12,6 +12,12 @@
 - from ``GET /stats`` (cleared first): the control-loop period p50/p99 and jitter, the tick time;
 - the service's VmRSS (``/proc/<pid>/status``) before and after, its CPU time per request, and
   the load generator's own CPU (it shares the machine's cores with the service);
+- the viewers phase (:func:`_viewers`): ``VIEWERS`` = 200 ``/ws/state`` readers
+  (:class:`LeanStateReader`) beside a running task and a 50 Hz feed for 30 s (quick: 8 s):
+  ``viewers_state_rate_hz_min`` / ``_median`` (frames/s per reader), ``viewers_false_stale_holds``
+  (``feed_stale`` events less than ``STALE_AFTER_S`` after a feed frame was sent),
+  ``viewers_control_period_ms_p99``; ``python -m benchmarks.reliability viewers [--quick]`` runs it
+  alone (:func:`run_viewers`);
 - a short built-in fault run against the same process: bad HTTP bodies, bad feed frames, a frame
   over the hard limit, clients vanishing mid-request, the feed going silent during a task;
   ``bad_inputs_tried``, ``bad_inputs_5xx`` and ``faults_survived`` of ``faults_tried``.
@@ -27,7 +33,7 @@ judged on the closed-loop figure.
 the service's RSS every ``SOAK_SAMPLE_S``; reports its growth slope after a warm-up and its max.
 
 Targets: zero 5xx; control-loop period p99 <= 2x nominal (20 ms -> 40 ms); POST /reconfigure
-p99 <= 20 ms under load. ``run`` also rewrites the figures in ``RELIABILITY.md`` (between the
+p99 <= 20 ms under load; with 200 viewers every reader >= 45 frames/s and no false stale hold. ``run`` also rewrites the figures in ``RELIABILITY.md`` (between the
 ``<!-- figures -->`` markers; a soak: the ``<!-- soak -->`` ones) when that file is there.
 
 Everything binds 127.0.0.1 on OS-picked ports, and every loop is bounded in count and time.
@@ -36,6 +42,8 @@ Everything binds 127.0.0.1 on OS-picked ports, and every loop is bounded in coun
 from __future__ import annotations
 
 import asyncio
+import base64
+import bisect
 import contextlib
 import json
 import math
@@ -87,8 +95,15 @@ def rss_mb(pid: int | None) -> float | None:
 # --- load ---------------------------------------------------------------------------------------
 
 
-async def _background(svc: Any, stop: asyncio.Event, counts: dict[str, int]) -> None:
-    """The 100 Hz feed and tasks back and forth until ``stop``."""
+async def _background(
+    svc: Any,
+    stop: asyncio.Event,
+    counts: dict[str, int],
+    *,
+    feed_hz: float = FEED_HZ,
+    sent: list[float] | None = None,
+) -> None:
+    """The feed at ``feed_hz`` (its send times [s, monotonic] appended to ``sent``) and tasks back and forth until ``stop``."""
     import httpx
     import websockets
 
@@ -106,9 +121,11 @@ async def _background(svc: Any, stop: asyncio.Event, counts: dict[str, int]) -> 
             while not stop.is_set():
                 t = time.monotonic() - t0
                 await ws.send(json.dumps({"stamp": t, "obstacles": [person(t)]}))
+                if sent is not None:
+                    sent.append(time.monotonic())
                 counts["feed_frames"] += 1
                 k += 1
-                await asyncio.sleep(max(0.0, t0 + k / FEED_HZ - time.monotonic()))
+                await asyncio.sleep(max(0.0, t0 + k / feed_hz - time.monotonic()))
 
         async def tasks() -> None:
             i = 0
@@ -339,6 +356,171 @@ async def _load(
     }
 
 
+# --- viewers: many /ws/state readers --------------------------------------------------------------
+
+VIEWERS = 200
+VIEWERS_FEED_HZ = 50.0
+VIEWERS_WARM_UP_S = 2.0  # after the last reader connected, before the window opens
+STALE_AFTER_S = 0.2  # the service's default stale_after_ms
+VIEWERS_TARGETS = {"viewers_state_rate_hz_min": 45.0, "viewers_false_stale_holds": 0}
+
+
+class LeanStateReader:
+    """One ``/ws/state`` connection on asyncio streams that counts the frames it reads in a window.
+
+    The ``websockets`` client spends tens of microseconds a frame, and 200 readers at 50 Hz would
+    take the load generator's share of the 2 cores; this reads frame headers and payloads and
+    answers pings, nothing more. With ``keep_events`` it also decodes each frame and keeps the
+    events (by id).
+    """
+
+    def __init__(self, host: str, port: int, *, keep_events: bool = False):
+        self.host, self.port, self.keep_events = host, port, keep_events
+        self.frames = 0  # text frames inside the window
+        self.events: dict[int, dict[str, Any]] = {}
+        self.window = (math.inf, math.inf)  # monotonic [s]
+        self.closed_with: int | None = None
+
+    async def run(self, connected: asyncio.Event | None = None) -> None:
+        reader, writer = await asyncio.open_connection(self.host, self.port)
+        try:
+            key = base64.b64encode(os.urandom(16)).decode()
+            writer.write(
+                f"GET /ws/state HTTP/1.1\r\nHost: {self.host}:{self.port}\r\nUpgrade: websocket\r\n"
+                f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n".encode()
+            )
+            head = await reader.readuntil(b"\r\n\r\n")
+            if b" 101 " not in head.split(b"\r\n", 1)[0]:
+                raise ConnectionError(f"/ws/state refused: {head[:80]!r}")
+            if connected is not None:
+                connected.set()
+            await self._read(reader, writer)
+        finally:
+            writer.close()
+            with contextlib.suppress(OSError, ConnectionError):
+                await writer.wait_closed()
+
+    async def _read(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        while True:
+            b0, b1 = await reader.readexactly(2)
+            n = b1 & 0x7F
+            if n == 126:
+                (n,) = struct.unpack("!H", await reader.readexactly(2))
+            elif n == 127:
+                (n,) = struct.unpack("!Q", await reader.readexactly(8))
+            payload = await reader.readexactly(n)
+            opcode = b0 & 0x0F
+            if opcode == 0x1:
+                now = time.monotonic()
+                if self.window[0] <= now <= self.window[1]:
+                    self.frames += 1
+                if self.keep_events:
+                    for e in json.loads(payload).get("events", ()):
+                        self.events[int(e["id"])] = e
+            elif opcode == 0x9:  # ping: answer with a masked pong
+                mask = os.urandom(4)
+                writer.write(
+                    bytes([0x8A, 0x80 | n]) + mask + bytes(c ^ mask[i % 4] for i, c in enumerate(payload))
+                )
+            elif opcode == 0x8:
+                self.closed_with = struct.unpack("!H", payload[:2])[0] if n >= 2 else 1005
+                return
+
+
+def false_stale_holds(events: list[dict[str, Any]], sent: list[float], window: tuple[float, float]) -> int:
+    """``feed_stale`` events in ``window`` (monotonic [s]) whose last feed frame before them was sent
+    less than ``STALE_AFTER_S`` earlier: the feed was on time, the service was late."""
+    count = 0
+    for e in events:
+        t = float(e["t"])
+        if e["kind"] != "feed_stale" or not window[0] <= t <= window[1]:
+            continue
+        i = bisect.bisect_right(sent, t)
+        if i > 0 and t - sent[i - 1] < STALE_AFTER_S:
+            count += 1
+    return count
+
+
+async def _viewers(svc: Any, duration: float, viewers: int = VIEWERS) -> dict[str, Any]:
+    """``viewers`` /ws/state readers beside a running task and a ``VIEWERS_FEED_HZ`` feed for ``duration`` [s]."""
+    import httpx
+
+    stop = asyncio.Event()
+    counts = {"feed_frames": 0, "tasks": 0}
+    sent: list[float] = []
+    feeder = asyncio.create_task(_background(svc, stop, counts, feed_hz=VIEWERS_FEED_HZ, sent=sent))
+    readers = [LeanStateReader("127.0.0.1", int(svc.port), keep_events=(k == 0)) for k in range(viewers)]
+    jobs = []
+    for r in readers:  # one at a time: the handshakes must not stall the running task
+        connected = asyncio.Event()
+        jobs.append(asyncio.create_task(r.run(connected)))
+        await asyncio.wait_for(connected.wait(), 30)
+    await asyncio.sleep(VIEWERS_WARM_UP_S)
+    async with httpx.AsyncClient(base_url=svc.url, timeout=30) as http:
+        await http.delete("/stats")
+        t0 = time.monotonic()
+        window = (t0, t0 + duration)
+        for r in readers:
+            r.window = window
+        cpu0, own0 = svc.cpu_seconds(), time.process_time()
+        await asyncio.sleep(duration)
+        cpu1, own1 = svc.cpu_seconds(), time.process_time()
+        stats = (await http.get("/stats")).json()
+    await asyncio.sleep(0.3)  # the window's last events reach reader 0
+    stop.set()
+    await feeder
+    for j in jobs:
+        j.cancel()
+    await asyncio.gather(*jobs, return_exceptions=True)
+    rates = sorted(r.frames / duration for r in readers)
+    events = list(readers[0].events.values())
+    return {
+        "viewers": viewers,
+        "viewers_duration_s": duration,
+        "viewers_state_rate_hz_min": rates[0],
+        "viewers_state_rate_hz_median": float(np.median(rates)),
+        "viewers_false_stale_holds": false_stale_holds(events, sent, window),
+        "viewers_stale_holds": sum(
+            1 for e in events if e["kind"] == "feed_stale" and window[0] <= e["t"] <= window[1]
+        ),
+        "viewers_control_period_ms_p99": stats["period_ms"]["p99"],
+        "viewers_tick_ms_p99": stats["tick_ms"]["p99"],
+        "viewers_feed_frames": counts["feed_frames"],
+        "viewers_tasks_run": counts["tasks"],
+        "viewers_closed_by_server": sum(1 for r in readers if r.closed_with is not None),
+        "viewers_service_cores": None if cpu0 is None or cpu1 is None else (cpu1 - cpu0) / duration,
+        "viewers_generator_cores": (own1 - own0) / duration,
+    }
+
+
+def viewers_met(m: dict[str, Any]) -> dict[str, bool]:
+    return {
+        "viewers_state_rate_hz_min": m["viewers_state_rate_hz_min"]
+        >= VIEWERS_TARGETS["viewers_state_rate_hz_min"],
+        "viewers_false_stale_holds": m["viewers_false_stale_holds"]
+        == VIEWERS_TARGETS["viewers_false_stale_holds"],
+    }
+
+
+def run_viewers(quick: bool = False) -> dict[str, Any]:
+    """The viewers phase alone against a fresh service (30 s, quick: 8 s); writes no report."""
+    from benchmarks.harness import ServiceProcess
+
+    env = {"HYBRID_PLANNER_DB_STEP_DEG": "8"} if quick else {}
+    with ServiceProcess(env=env, timeout=300) as svc:
+        time.sleep(0.5)
+        metrics = asyncio.run(_viewers(svc, 8.0 if quick else 30.0))
+    return {
+        "suite": "reliability",
+        "phase": "viewers",
+        "quick": quick,
+        "metrics": metrics,
+        "targets": VIEWERS_TARGETS,
+        "targets_met": viewers_met(metrics),
+        "details": {"load_average": os.getloadavg(), "cpus": os.cpu_count()},
+    }
+
+
 # --- a short fault run --------------------------------------------------------------------------
 
 BAD_BODIES: list[tuple[str, str, bytes]] = [
@@ -508,6 +690,7 @@ def run(quick: bool = False, rate: float = OFFERED_HZ, soak: float | None = None
         load = asyncio.run(_load(svc, duration))
         rss_after_load = rss_mb(svc.pid)
         offered = asyncio.run(_load(svc, duration, rate_hz=rate)) if rate > 0 else None
+        viewers = asyncio.run(_viewers(svc, 8.0 if quick else 30.0))
         faults = asyncio.run(_faults(svc))
         rss_after = rss_mb(svc.pid)
     stats = load["stats"]
@@ -533,6 +716,7 @@ def run(quick: bool = False, rate: float = OFFERED_HZ, soak: float | None = None
         "rss_mb_after_load": rss_after_load,
         "rss_mb_after": rss_after,
         **{k: v for k, v in faults.items() if k != "faults"},
+        **viewers,
     }
     if offered is not None:
         metrics.update(_metrics(offered, "offered_"), offered_rate_per_client_hz=rate)
@@ -544,12 +728,13 @@ def run(quick: bool = False, rate: float = OFFERED_HZ, soak: float | None = None
         )
         <= TARGETS["control_period_ms_p99"],
         "reconfigure_ms_p99": (metrics["reconfigure_ms_p99"] or 1e9) <= TARGETS["reconfigure_ms_p99"],
+        **viewers_met(metrics),
     }
     result = {
         "suite": "reliability",
         "quick": quick,
         "metrics": metrics,
-        "targets": TARGETS,
+        "targets": {**TARGETS, **VIEWERS_TARGETS},
         "targets_met": met,
         "details": {
             "statuses": {str(k): v for k, v in sorted(statuses.items())},
@@ -741,6 +926,20 @@ def figures_markdown(result: dict[str, Any]) -> str:
             ok[m["faults_survived"] == m["faults_tried"]],
         ),
     ]
+    if "viewers" in m:
+        rows += [
+            (
+                f"viewers: {m['viewers']} /ws/state readers, a task and a 50 Hz feed for "
+                f"{_fmt(m['viewers_duration_s'])} s: frames/s per reader, slowest / median (target >= 45)",
+                f"{_fmt(m['viewers_state_rate_hz_min'])} / {_fmt(m['viewers_state_rate_hz_median'])}",
+                ok[met["viewers_state_rate_hz_min"]],
+            ),
+            (
+                "viewers: false stale-feed holds (feed on time; target 0) / control period p99",
+                f"{m['viewers_false_stale_holds']} / {_fmt(m['viewers_control_period_ms_p99'], ' ms')}",
+                ok[met["viewers_false_stale_holds"]],
+            ),
+        ]
     lines = [
         f"Measured {when} by `hybrid-planner bench reliability{' --quick' if result['quick'] else ''}` "
         f"({result['details']['cpus']} cores, load average {load[0]:.2f} at the end).",
@@ -815,3 +1014,24 @@ def write_figures(path: Path, result: dict[str, Any]) -> None:
 def write_soak(path: Path, result: dict[str, Any]) -> None:
     """Replace the text between the soak markers of ``path`` (append the section when missing)."""
     _replace_section(path, SOAK_START, SOAK_END, soak_markdown(result), "Soak")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m benchmarks.reliability viewers [--quick] [--json PATH]``: one phase alone."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m benchmarks.reliability", description=main.__doc__)
+    p.add_argument("phase", choices=("viewers",))
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--json", default=None)
+    args = p.parse_args(argv)
+    result = run_viewers(quick=args.quick)
+    text = json.dumps(result, indent=2)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(text)
+    return 0 if all(result["targets_met"].values()) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
