@@ -490,6 +490,11 @@ async def _viewers(svc: Any, duration: float, viewers: int = VIEWERS) -> dict[st
         "viewers_closed_by_server": sum(1 for r in readers if r.closed_with is not None),
         "viewers_service_cores": None if cpu0 is None or cpu1 is None else (cpu1 - cpu0) / duration,
         "viewers_generator_cores": (own1 - own0) / duration,
+        "stale_events": [
+            {"t": e["t"], "detail": e.get("detail"), "since_window_s": e["t"] - window[0]}
+            for e in events
+            if e["kind"] == "feed_stale" and window[0] <= e["t"] <= window[1]
+        ],
     }
 
 
@@ -510,6 +515,7 @@ def run_viewers(quick: bool = False) -> dict[str, Any]:
     with ServiceProcess(env=env, timeout=300) as svc:
         time.sleep(0.5)
         metrics = asyncio.run(_viewers(svc, 8.0 if quick else 30.0))
+    stale_events = metrics.pop("stale_events")
     return {
         "suite": "reliability",
         "phase": "viewers",
@@ -517,7 +523,7 @@ def run_viewers(quick: bool = False) -> dict[str, Any]:
         "metrics": metrics,
         "targets": VIEWERS_TARGETS,
         "targets_met": viewers_met(metrics),
-        "details": {"load_average": os.getloadavg(), "cpus": os.cpu_count()},
+        "details": {"load_average": os.getloadavg(), "cpus": os.cpu_count(), "stale_events": stale_events},
     }
 
 
@@ -691,6 +697,7 @@ def run(quick: bool = False, rate: float = OFFERED_HZ, soak: float | None = None
         rss_after_load = rss_mb(svc.pid)
         offered = asyncio.run(_load(svc, duration, rate_hz=rate)) if rate > 0 else None
         viewers = asyncio.run(_viewers(svc, 8.0 if quick else 30.0))
+        viewers_stale_events = viewers.pop("stale_events")
         faults = asyncio.run(_faults(svc))
         rss_after = rss_mb(svc.pid)
     stats = load["stats"]
@@ -743,6 +750,7 @@ def run(quick: bool = False, rate: float = OFFERED_HZ, soak: float | None = None
             "cpus": os.cpu_count(),
             "stats": stats,
             "offered_stats": None if offered is None else offered["stats"],
+            "viewers_stale_events": viewers_stale_events,
         },
     }
     if REPORT.exists():

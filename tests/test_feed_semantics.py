@@ -19,6 +19,7 @@ import httpx
 import pytest
 import websockets
 from server_fixtures import make_app
+from test_server_ws import person as ws_person
 
 from benchmarks.harness import ServerThread
 
@@ -38,15 +39,7 @@ def sphere(i: str, x: float = 0.8) -> dict[str, Any]:
 
 
 def person(i: str, x: float = 0.7) -> dict[str, Any]:
-    return {
-        "id": i,
-        "kind": "capsule",
-        "position": [x, 0.3, 0.8],
-        "radius": 0.15,
-        "length": 0.9,
-        "velocity": [0.2, 0.0, 0.0],
-        "role": "person",
-    }
+    return {**ws_person(x, i), "role": "person"}
 
 
 def answered(body: dict[str, Any]) -> list[float | None]:
