@@ -191,9 +191,12 @@ def test_the_default_safety_distance_may_not_be_below_the_floor():
 # --- the viewer: what a viser client sends -------------------------------------------------------
 
 
-def _viser_client(server: viser.ViserServer, updates: list[tuple[str, dict[str, Any]]]) -> None:
-    """Connect to viser as its browser client does, announce a camera, then send GUI updates."""
-    port, known = server.get_port(), set(server.get_clients())
+def _viser_client(
+    server: viser.ViserServer, updates: list[tuple[str, dict[str, Any]]], port: int | None = None
+) -> None:
+    """Connect to viser as its browser client does (on ``port``, default viser's own), announce a
+    camera, then send GUI updates."""
+    port, known = port or server.get_port(), set(server.get_clients())
 
     def connected() -> bool:
         return bool(set(server.get_clients()) - known)
@@ -255,7 +258,7 @@ def test_the_slider_starts_at_the_floor_and_a_client_value_below_it_is_refused(v
     before = rt.operator.safety_distance_m
     last = rt.state.snapshot().events[-1].id if rt.state.snapshot().events else 0
     for bad in (0.0, 0.005, -1.0, 10.0, float("nan")):
-        _viser_client(v.server, [(slider._impl.uuid, {"value": bad})])
+        _viser_client(v.server, [(slider._impl.uuid, {"value": bad})], port=v.port)
         assert _wait_for(lambda after=last: len(_refused(rt, after)) >= 1), f"no event for {bad}"
         last = _refused(rt, last)[-1].id
         assert rt.operator.safety_distance_m == before
@@ -287,7 +290,7 @@ def test_a_dropdown_value_that_is_not_an_option_loads_nothing(viewer_rt):
     button = next(h for h in _gui_handles(v) if getattr(h, "label", None) == "Replay scenario")
     updates = [(picker._impl.uuid, {"value": bad}), (button._impl.uuid, {"value": True})]
     try:
-        _viser_client(v.server, updates)
+        _viser_client(v.server, updates, port=v.port)
         assert _wait_for(lambda: len(_refused(rt, last)) >= 1)
         assert _wait_for(lambda: picker.value in scenario_names())  # set back to an option
         assert "paper-sim-1" in _refused(rt, last)[0].message  # says what is allowed
@@ -352,3 +355,21 @@ def test_a_rebuild_over_the_mapped_file_changes_nothing_in_the_loaded_database(t
     np.testing.assert_array_equal(again.index, index)
     np.testing.assert_array_equal(again.error, error)
     assert db.header.cell_m == 0.01
+
+
+def test_a_client_that_bypasses_the_viewer_port_is_closed_and_its_clicks_do_nothing(viewer_rt):
+    """viser's own port is on loopback but reachable by any local process: only the gate's clients act."""
+    rt, v = viewer_rt, viewer_rt.viewer
+    start = next(h for h in _gui_handles(v) if getattr(h, "label", "") == "Start task")
+    slider = v.node("slider")
+    tasks_before, value_before = len(rt.tasks.list()), rt.operator.safety_distance_m
+    last = rt.state.snapshot().events[-1].id if rt.state.snapshot().events else 0
+    with pytest.raises(websockets.exceptions.ConnectionClosed) as closed:
+        _viser_client(v.server, [(slider._impl.uuid, {"value": 0.045}), (start._impl.uuid, {"value": True})])
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
+    assert len(rt.tasks.list()) == tasks_before and rt.operator.safety_distance_m == value_before
+    assert _wait_for(lambda: slider.value == value_before)
+    _viser_client(v.server, [(slider._impl.uuid, {"value": 0.045})], port=v.port)  # through the gate
+    assert _wait_for(lambda: rt.operator.safety_distance_m == 0.045)
+    assert not [e for e in _refused(rt, last) if "0.045" in e.message and "Safety" not in e.message]
+    rt.operator.safety_distance_m = value_before

@@ -9,8 +9,13 @@ thread and event loop:
 - refuses a WebSocket handshake whose ``Origin`` header is present and not allowed with HTTP 403
   (a missing ``Origin``: a client that is not a browser, accepted);
 - relays an accepted WebSocket to viser's socket, frame for frame in both directions, with the
-  subprotocol the client chose (viser's client offers ``viser-v<version>``); when either side
-  closes, the other is closed with the same code and reason.
+  subprotocol the client chose (viser's client offers ``viser-v<version>``) and a per-process
+  secret in the ``X-Hybrid-Planner-Gate`` header; when either side closes, the other is closed
+  with the same code and reason.
+
+viser's own port is on loopback only, but a local process or a page probing loopback ports could
+still open it directly: :class:`GatedViewer` closes (1008) every viser connection whose handshake
+lacks the gate's secret, and its widgets act only on events of admitted clients.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import asyncio
 import contextlib
 import http
 import logging
+import secrets
 import socket
 import threading
 from collections.abc import Callable, Collection, Sequence
@@ -35,6 +41,7 @@ from server.viewer.scene import Viewer
 
 log = logging.getLogger(__name__)
 
+GATE_HEADER = "X-Hybrid-Planner-Gate"  # carries ViewerGate.secret on the gate's own viser connections
 MAX_FRAME_BYTES = 50 << 20  # a browser's frame to viser (viser's own limit) [bytes]
 MAX_PAGE_BYTES = 64 << 20  # a static file fetched from viser [bytes]
 UPSTREAM_TIMEOUT_S = 10.0  # to fetch a file from viser or open its socket [s]
@@ -77,6 +84,7 @@ class ViewerGate:
         self.host, self.requested_port, self._origins_for = host, port, origins
         self.upstream_port = 0
         self.port = port
+        self.secret = secrets.token_urlsafe(32)  # sent only to viser, on loopback
         self.allowed: frozenset[str] = frozenset()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
@@ -216,6 +224,7 @@ class ViewerGate:
                 compression=None,
                 proxy=None,
                 open_timeout=UPSTREAM_TIMEOUT_S,
+                additional_headers={GATE_HEADER: self.secret},
             )
         except (OSError, TimeoutError, InvalidHandshake) as exc:
             log.warning("viewer WebSocket: viser's socket did not open: %s", exc)
@@ -262,16 +271,37 @@ class GatedViewer(Viewer):
     ):
         super().__init__(*args, host="127.0.0.1", port=0, **kwargs)  # viser's port: picked in start()
         self.gate = ViewerGate(host, port, origins)
+        self._admitted: set[int] = set()  # viser client ids whose handshake carried the gate's secret
 
     @property
     def port(self) -> int:
         """The port browsers connect to (the gate's)."""
         return self.gate.port
 
+    def admits(self, event: Any) -> bool:
+        """A GUI event acts only when it comes from an admitted client (or from the service itself)."""
+        client_id = getattr(event, "client_id", None)
+        return client_id is None or client_id in self._admitted
+
+    async def _admit(self, client: Any) -> None:
+        """Admit a viser client that came through the gate; close (1008) any other."""
+        assert self.server is not None
+        connections = getattr(getattr(self.server, "_websock_server", None), "_live_connections", {})
+        connection = connections.get(client.client_id)
+        supplied = "" if connection is None else connection.request.headers.get(GATE_HEADER, "")
+        if supplied and secrets.compare_digest(supplied, self.gate.secret):
+            self._admitted.add(client.client_id)
+            return
+        log.warning("viewer: a viser connection not made through the viewer port was closed")
+        if connection is not None:
+            await connection.close(1008, "connect through the viewer port")
+
     def start(self) -> None:
         self.requested_port = free_loopback_port()
         super().start()
         assert self.server is not None
+        self.server.on_client_connect(self._admit)
+        self.server.on_client_disconnect(lambda client: self._admitted.discard(client.client_id))
         try:
             self.gate.start(self.server.get_port())
         except BaseException:

@@ -23,21 +23,34 @@ ECHO_CHARS = 64  # a refused value is quoted in its event up to this many charac
 class InputChecks:
     """The allowed values of the viewer's widgets; refusals go to ``state``'s event ring."""
 
-    def __init__(self, state: RobotState, safety_range: tuple[float, float], scenarios: tuple[str, ...]):
-        self.state = state
+    def __init__(
+        self,
+        state: RobotState,
+        safety_range: tuple[float, float],
+        scenarios: tuple[str, ...],
+        admits: Callable[[Any], bool] = lambda event: True,
+    ):
+        self.state, self.admits = state, admits
         self.safety_range = (float(safety_range[0]), float(safety_range[1]))
         self.scenarios = tuple(scenarios)
 
     def bind(
         self, handle: Any, check: Callable[[Any], Any], accept: Callable[[Any], None] | None = None
     ) -> None:
-        """On every update of the viser ``handle``: ``accept(value)`` when ``check`` allows it, else
-        set the handle back to the last allowed value (``check`` has recorded the refusal)."""
+        """On every update of the viser ``handle``: ``accept(value)`` when the event's client is
+        admitted (``admits``) and ``check`` allows the value, else set the handle back to the last
+        allowed value (the refusal is recorded)."""
         last = [handle.value]
 
         @handle.on_update
-        def _(_: Any) -> None:
-            value = check(handle.value)
+        def _(event: Any) -> None:
+            if self.admits(event):
+                value = check(handle.value)
+            else:
+                value = None
+                self.refuse(
+                    str(getattr(handle, "label", "widget")), handle.value, "a client of the viewer port only"
+                )
             if value is None:
                 if handle.value != last[0]:
                     handle.value = last[0]  # fires this callback again, with an allowed value

@@ -79,16 +79,12 @@ class Viewer:
         self.host, self.requested_port, self.period, self.controls = host, port, 1.0 / rate_hz, controls
         self.scenarios = tuple(scenarios)
         top = max(SLIDER_MAX_M, min_safety_distance_m, operator.safety_distance_m)
-        self.checks = InputChecks(state, (min_safety_distance_m, top), self.scenarios)
+        self.checks = InputChecks(state, (min_safety_distance_m, top), self.scenarios, self.admits)
         self.server: viser.ViserServer | None = None
         self._attach, self._visuals = urdf_links(robot)
         self._links = tuple(self._visuals)  # links that have something to draw
         self._callbacks: dict[str, list[Callable[..., Any]]] = {
-            "start": [],
-            "stop": [],
-            "goal": [],
-            "replay": [],
-            "stop_replay": [],
+            k: [] for k in ("start", "stop", "goal", "replay", "stop_replay")
         }
         self._flashes: queue.SimpleQueue[tuple[np.ndarray, tuple[str, ...]]] = queue.SimpleQueue()
         self._stop = threading.Event()
@@ -130,6 +126,13 @@ class Viewer:
         choice = name if name is not None else (str(picker.value) if picker is not None else None)
         if choice is not None and self.checks.scenario(choice) is not None:
             self._fire("replay", choice)
+
+    def admits(self, event: Any) -> bool:
+        """Whether the viser GUI ``event`` may act (every client here; see ``GatedViewer``)."""
+        return True
+
+    def _if_admitted(self, action: Callable[[], None]) -> Callable[[Any], None]:
+        return lambda event: action() if self.admits(event) else None
 
     def request_stop_replay(self) -> None:
         self._fire("stop_replay")
@@ -312,16 +315,17 @@ class Viewer:
         server.scene.add_icosphere("/goal_gizmo/ball", radius=0.02, color=(40, 110, 230))
 
         @gizmo.on_update
-        def _(_: Any) -> None:
-            self._goal_moved(np.asarray(gizmo.position, dtype=float))
+        def _(event: Any) -> None:
+            if self.admits(event):
+                self._goal_moved(np.asarray(gizmo.position, dtype=float))
 
         with gui.add_folder("Task"):
             start = gui.add_button("Start task", color="green", hint="plan to the goal gizmo and go")
             stop = gui.add_button("Stop task", color="red")
             low, high = self.checks.safety_range  # [m]: the safety floor to the top
             slider = gui.add_slider("Safety distance [m]", low, high, 0.005, self.operator.safety_distance_m)
-        start.on_click(lambda _: self.request_start_task())
-        stop.on_click(lambda _: self.request_stop_task())
+        start.on_click(self._if_admitted(self.request_start_task))
+        stop.on_click(self._if_admitted(self.request_stop_task))
         self.checks.bind(
             slider, self.checks.safety_distance, lambda v: setattr(self.operator, "safety_distance_m", v)
         )
@@ -334,8 +338,8 @@ class Viewer:
                     "Replay scenario", hint="its obstacles, as a live feed; goal gizmo to its goal"
                 )
                 stop_replay = gui.add_button("Stop replay", hint="the feed goes silent: a running task halts")
-            replay.on_click(lambda _: self.request_replay())
-            stop_replay.on_click(lambda _: self.request_stop_replay())
+            replay.on_click(self._if_admitted(self.request_replay))
+            stop_replay.on_click(self._if_admitted(self.request_stop_replay))
             self._nodes.update(scenario=picker, replay=replay)
 
     @property
