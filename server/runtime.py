@@ -11,6 +11,7 @@ and cached. Tests pass a small one to :func:`open_runtime`.
 
 from __future__ import annotations
 
+import gc
 import logging
 import sys
 from collections.abc import Iterator
@@ -216,8 +217,14 @@ def open_runtime(
     try:
         if rt.viewer is not None:
             rt.viewer.start()
+        # What start-up allocated (robot, database, planner, kernels) lives as long as the service:
+        # moved out of the collector's generations, a full collection no longer pauses every thread
+        # for long enough to miss the control loop's stale-feed deadline.
+        gc.collect()
+        gc.freeze()
         yield rt
     finally:
+        gc.unfreeze()
         sys.setswitchinterval(switch)
         if rt.viewer is not None:
             rt.viewer.stop()

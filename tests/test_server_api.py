@@ -393,3 +393,14 @@ def test_the_service_sets_the_switch_interval_while_it_runs_and_restores_it() ->
         assert c.get("/health").status_code == 200
         assert sys.getswitchinterval() == pytest.approx(0.002)
     assert sys.getswitchinterval() == pytest.approx(before)
+
+
+def test_the_service_freezes_what_start_up_allocated_and_unfreezes_it_on_exit() -> None:
+    """A full garbage collection no longer walks the database, planner and kernels while the service runs."""
+    import gc
+
+    gc.unfreeze()
+    with make_client() as c:
+        assert c.get("/health").status_code == 200
+        assert gc.get_freeze_count() > 0
+    assert gc.get_freeze_count() == 0
