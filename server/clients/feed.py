@@ -1,8 +1,9 @@
 """``hybrid-planner feed SCENARIO``: replay a scenario's obstacles into a running service's ``/ws/obstacles``.
 
 Sends one full-set frame (:func:`server.live.replay.scenario_frame`, stamp = scenario time [s]) every
-``1 / rate`` s until the scenario's last event + 1 s (or Ctrl-C), reads the acks as they come,
-and prints what was acknowledged at the end. Example::
+``1 / rate`` s until the scenario's last event + 1 s (or Ctrl-C) through the client's feed sender
+(:meth:`server.clients.client.HybridPlannerClient.feed`), prints a progress line every second
+(frames sent, answered, acked, rejected, world version) and a summary at the end. Example::
 
     hybrid-planner serve &                        # the API on :8000
     hybrid-planner feed paper-sim-1 --rate 100    # then POST /tasks, or the viewer's Start task
@@ -11,74 +12,79 @@ and prints what was acknowledged at the end. Example::
 from __future__ import annotations
 
 import asyncio
-import json
 import os
 import sys
 import time
-from dataclasses import dataclass, field
-from typing import Any
+from collections.abc import Callable
+from dataclasses import dataclass
 
 from planner import PlannerError, load_scenario
+from server.clients.client import ClientError, FeedSender, HybridPlannerClient
 from server.live.replay import replay_end_s, scenario_frame
+
+PROGRESS_EVERY_S = 1.0
 
 
 @dataclass
-class FeedReport:
-    sent: int = 0
-    acked: int = 0  # acks received (each may cover several frames: ``superseded``)
-    superseded: int = 0
-    errors: list[dict[str, Any]] = field(default_factory=list)
-    versions: list[int] = field(default_factory=list)
+class Replay:
+    """What a replay has done so far; ``feed`` is set once the connection is open."""
 
-    def lines(self) -> list[str]:
-        v = self.versions
+    end_s: float
+    t: float = 0.0
+    feed: FeedSender | None = None
+
+    def progress(self) -> str:
+        f = self.feed
+        if f is None:
+            return "not connected"
+        return (
+            f"t {self.t:.2f}/{self.end_s:.2f} s: sent {f.sent} frames, {f.answered} answered "
+            f"({f.acks} acks), {len(f.errors)} rejected, world version {f.version}"
+        )
+
+    def summary(self) -> list[str]:
+        f = self.feed
+        if f is None:
+            return []
         out = [
-            f"sent {self.sent} frames; {self.acked} acks covering {self.acked + self.superseded} frames "
-            f"({self.superseded} superseded by newer ones)",
-            f"acked world versions: {v[0]}..{v[-1]}" if v else "acked world versions: none",
+            f"sent {f.sent} frames; {f.acks} acks covering {f.answered - len(f.errors)} frames "
+            f"({f.answered - len(f.errors) - f.acks} superseded by newer ones)",
+            f"acked world versions: {f.first_version}..{f.version}"
+            if f.version is not None
+            else "acked world versions: none",
         ]
-        out += [f"rejected: {e.get('error')}: {e.get('detail')}" for e in self.errors[:5]]
-        if len(self.errors) > 5:
-            out.append(f"... and {len(self.errors) - 5} more rejected frames")
+        out += [f"rejected: {e.get('error')}: {e.get('detail')}" for e in f.errors[:5]]
+        if len(f.errors) > 5:
+            out.append(f"... and {len(f.errors) - 5} more rejected frames")
         return out
 
 
-async def _stream(scenario_name: str, url: str, rate: float, token: str | None, report: FeedReport) -> None:
-    import websockets
+def http_url(ws_url: str) -> str:
+    """The service's base URL from a WebSocket URL (``ws://host:port/ws/obstacles`` → ``http://host:port``)."""
+    scheme, _, rest = ws_url.partition("://")
+    return {"wss": "https", "ws": "http"}.get(scheme, scheme) + "://" + rest.split("/", 1)[0]
 
+
+async def replay(
+    scenario_name: str, url: str, rate: float, token: str | None, state: Replay, say: Callable[[str], None]
+) -> None:
+    """Send the scenario's frames at ``rate`` [frames/s], ``say`` a progress line every second."""
     scenario = load_scenario(scenario_name)
-    end = replay_end_s(scenario)
-    headers = {"Authorization": f"Bearer {token}"} if token else None
     period = 1.0 / rate
-    async with websockets.connect(url, additional_headers=headers, open_timeout=10) as ws:
-
-        async def receive() -> None:
-            async for message in ws:
-                body = json.loads(message)
-                if "version" in body:
-                    report.acked += 1
-                    report.superseded += int(body.get("superseded", 0))
-                    report.versions.append(int(body["version"]))
-                else:
-                    report.errors.append(body)
-
-        reader = asyncio.create_task(receive())
-        try:
+    with HybridPlannerClient(http_url(url), token) as client:
+        async with client.feed(url) as feed:
+            state.feed = feed
             t0 = time.monotonic()
-            k = 0
-            while (t := k * period) <= end:
-                await ws.send(json.dumps(scenario_frame(scenario.obstacles_at(t), stamp=t)))
-                report.sent += 1
-                k += 1
+            next_report, k = t0 + PROGRESS_EVERY_S, 0
+            while (t := k * period) <= state.end_s:
+                await feed.send(scenario_frame(scenario.obstacles_at(t), stamp=t))
+                state.t, k = t, k + 1
+                if time.monotonic() >= next_report:
+                    say(state.progress())
+                    next_report += PROGRESS_EVERY_S
                 await asyncio.sleep(max(0.0, t0 + k * period - time.monotonic()))
-            # Let the last acks arrive (the server answers within a few ms).
-            deadline = time.monotonic() + 1.0
-            while report.acked + report.superseded + len(report.errors) < report.sent:
-                if time.monotonic() > deadline or reader.done():
-                    break
-                await asyncio.sleep(0.01)
-        finally:
-            reader.cancel()
+            await feed.drain(timeout=1.0)  # the last answers (the server answers within a few ms)
+            say(state.progress())
 
 
 def main(
@@ -100,21 +106,25 @@ def main(
         print(f"hybrid-planner feed: --rate must be > 0 frames/s, got {rate}", file=sys.stderr)
         return 2
     token = token if token is not None else os.environ.get("HYBRID_PLANNER_TOKEN")
-    report = FeedReport()
-    code = 0
     try:
-        asyncio.run(_stream(scenario, url, rate, token, report))
-    except KeyboardInterrupt:
-        print("hybrid-planner feed: interrupted", file=sys.stderr)
+        state = Replay(end_s=replay_end_s(load_scenario(scenario)))
     except PlannerError as exc:
         print(f"hybrid-planner feed: {exc}", file=sys.stderr)
         return 2
-    except (OSError, TimeoutError) as exc:
-        print(f"hybrid-planner feed: cannot reach {url}: {exc}", file=sys.stderr)
-        code = 1
-    except Exception as exc:  # websockets' ConnectionClosed, InvalidStatus (401/403), ...
-        print(f"hybrid-planner feed: {url}: {type(exc).__name__}: {exc}", file=sys.stderr)
-        code = 1
-    for line in report.lines():
-        print(f"hybrid-planner feed: {line}")
-    return code
+
+    def say(line: str) -> None:
+        print(f"hybrid-planner feed: {line}", flush=True)
+
+    try:
+        asyncio.run(replay(scenario, url, rate, token, state, say))
+    except KeyboardInterrupt:
+        print("hybrid-planner feed: interrupted", file=sys.stderr)
+    except ClientError as exc:  # the handshake failed (the message names the URL), or the connection broke
+        if state.feed is None:
+            print(f"hybrid-planner feed: {exc}", file=sys.stderr)
+        else:
+            print(f"hybrid-planner feed: {url}: {exc}; before that: {state.progress()}", file=sys.stderr)
+        return 1
+    for line in state.summary():
+        say(line)
+    return 0
