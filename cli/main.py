@@ -78,16 +78,50 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenario(args: argparse.Namespace) -> int:
-    from planner import scenarios
-
     if args.scenario_command == "list":
-        for name, summary in scenarios.list_scenarios():
-            print(f"{name:20s} {summary}")
+        _list_scenarios()
         return 0
+    if args.plot:
+        from cli.plots import PlotUnavailable, require_matplotlib
+
+        try:
+            require_matplotlib()
+        except PlotUnavailable as exc:
+            print(f"hybrid-planner: error: {exc}", file=sys.stderr)
+            return 2
     from planner.scenarios.runner import run_cli
 
     result = run_cli(args.name, mode=args.mode, json_path=args.json)
+    if args.plot:
+        _plot_scenario(result, args.plot)
     return 0 if result.get("reached_goal") and result.get("collisions", 1) == 0 else 1
+
+
+def _list_scenarios() -> None:
+    """Every shipped scenario's name and whole description, wrapped to the terminal."""
+    import shutil
+    import textwrap
+
+    from planner.scenarios import load_shipped_scenario, scenario_names
+
+    width = max(40, min(100, shutil.get_terminal_size((100, 24)).columns))
+    names = scenario_names()
+    pad = max(len(n) for n in names) + 2
+    for name in names:
+        text = " ".join(load_shipped_scenario(name).description.split())
+        wrap = textwrap.TextWrapper(width, f"{name:<{pad}}", " " * pad, break_on_hyphens=False)
+        print(wrap.fill(text or "-"))
+
+
+def _plot_scenario(result: dict[str, Any], plot: str) -> None:
+    """One figure per mode of ``scenario run``'s result (see :func:`cli.plots.plot_paths`)."""
+    from cli.plots import plot_paths, plot_run
+
+    modes = ("paper", "adaptive") if "paper" in result and "adaptive" in result else (result["mode"],)
+    for mode, path in plot_paths(plot, modes).items():
+        run = result if len(modes) == 1 else result[mode]
+        written = plot_run(run["series"], f"{result['scenario']} — {mode} mode", path)
+        print(f"figure: {written}")
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
@@ -144,11 +178,29 @@ def build_parser() -> argparse.ArgumentParser:
 
     sc = sub.add_parser("scenario", help="list or run the shipped scenarios")
     scs = sc.add_subparsers(dest="scenario_command", required=True)
-    scs.add_parser("list")
-    r = scs.add_parser("run")
+    scs.add_parser("list", help="the shipped scenarios and their descriptions")
+    r = scs.add_parser("run", help="plan and execute a scenario, checked by an independent FCL pass")
     r.add_argument("name", help="scenario name or a path to a scenario file")
-    r.add_argument("--json", default=None)
-    r.add_argument("--mode", default="paper", choices=("paper", "adaptive", "both"))
+    r.add_argument(
+        "--json",
+        default=None,
+        metavar="FILE",
+        help="write the summary and the per-tick time series (key 'series') to FILE",
+    )
+    r.add_argument(
+        "--mode",
+        default="paper",
+        choices=("paper", "adaptive", "both"),
+        help="paper: the paper's fixed safety distance; adaptive: ISO/TS 15066 speed and separation "
+        "monitoring; both: run each and compare them side by side (default: paper)",
+    )
+    r.add_argument(
+        "--plot",
+        default=None,
+        metavar="FILE.png",
+        help="draw clearance, separation, events, joint angles and the tool path to FILE.png "
+        "(with --mode both: FILE-paper.png and FILE-adaptive.png); needs matplotlib",
+    )
     sc.set_defaults(func=_cmd_scenario)
 
     s = sub.add_parser("serve", help="run the API server and the 3D viewer")

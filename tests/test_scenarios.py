@@ -137,6 +137,22 @@ def test_cli_lists_and_runs_a_scenario(tmp_path, capsys, default_db):
     ):
         assert key in data
     assert data["reached_goal"] is True and data["collisions"] == 0
+    series = data["series"]  # one mode: the series sits beside the summary
+    assert len(series["t"]) == len(series["q"]) == len(series["min_clearance_m"]) == data["ticks"] + 1
+
+
+def test_cli_list_prints_every_description_whole(capsys):
+    """``scenario list`` wraps the descriptions (lines of at most 100 characters) instead of
+    cutting them: every word of every description appears, in order."""
+    from planner.scenarios import load_shipped_scenario
+
+    assert cli_main(["scenario", "list"]) == 0
+    out = capsys.readouterr().out
+    assert max(len(line) for line in out.splitlines()) <= 100
+    flat = " ".join(out.split())
+    for name in SHIPPED:
+        description = " ".join(load_shipped_scenario(name).description.split())
+        assert f"{name} {description}" in flat, name
 
 
 PAPER_SIMS = [f"paper-sim-{i}" for i in range(1, 6)]

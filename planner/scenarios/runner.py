@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import json
-from dataclasses import replace
+import math
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,7 @@ from planner.robot import load_robot
 from planner.safety.separation import params_from_robot
 from planner.scenarios.catalog import load_scenario
 from planner.scenarios.schema import Scenario
-from planner.scenarios.verify import separation_check, verify_trajectory
+from planner.scenarios.verify import SeparationCheck, Verification, separation_check, verify_trajectory
 
 
 def planner_for(
@@ -37,6 +38,17 @@ def planner_for(
     return HybridPlanner(robot, database, grid, opts)
 
 
+@dataclass(frozen=True)
+class ScenarioRun:
+    """One executed scenario: its summary metrics, the planner's result and both
+    independent checks (their per-tick arrays are aligned with ``result.times``)."""
+
+    summary: dict
+    result: PlanResult
+    check: Verification
+    separation: SeparationCheck
+
+
 def run_scenario(
     scenario: Scenario,
     database: ConfigurationDatabase | None = None,
@@ -46,6 +58,18 @@ def run_scenario(
 ) -> tuple[dict, PlanResult]:
     """Plan and execute ``scenario`` in ``mode`` (paper | adaptive); returns the summary
     metrics and the full result."""
+    run = execute_scenario(scenario, database, options, mode=mode)
+    return run.summary, run.result
+
+
+def execute_scenario(
+    scenario: Scenario,
+    database: ConfigurationDatabase | None = None,
+    options: HybridOptions | None = None,
+    *,
+    mode: str = "paper",
+) -> ScenarioRun:
+    """:func:`run_scenario` keeping the checks' per-tick data (see :func:`run_series`)."""
     db = database or ensure_database(load_robot(scenario.robot))
     planner = planner_for(scenario, db, replace(options or HybridOptions(), mode=mode))
     if scenario.start_q is not None:
@@ -95,7 +119,36 @@ def run_scenario(
         "returns": result.count("return"),
         "returns_deferred": result.returns_deferred,
     }
-    return summary, result
+    return ScenarioRun(summary, result, check, sep)
+
+
+def _finite(a: np.ndarray) -> list:
+    """``a`` as nested lists, NaN and inf as None (JSON has no non-finite numbers)."""
+    return [_finite(x) if np.ndim(x) else (float(x) if math.isfinite(x) else None) for x in a]
+
+
+def run_series(run: ScenarioRun, safety_distance: float) -> dict:
+    """The run tick by tick, JSON-ready; every array has one row per tick (T of them).
+
+    Keys: ``t`` (T,) [s]; ``q`` (T, 6) [rad]; ``tool`` (T, 3) [m] the tool point in the base
+    frame; ``min_clearance_m`` (T,) [m] the FCL check's smallest body-obstacle distance over
+    the tick (None: no obstacle); ``people``: per person id, ``required_separation_m`` (S_p)
+    and ``separation_m`` (T,) [m] (None where the arm did not move or the person was absent);
+    ``safety_distance_m`` [m]; ``events``: ``{t [s], kind, detail}`` in order.
+    """
+    r = run.result
+    return {
+        "t": _finite(r.times),
+        "q": _finite(r.q),
+        "tool": _finite(r.tool),
+        "min_clearance_m": _finite(run.check.tick_clearance_m),
+        "people": {
+            pid: {"required_separation_m": _finite(v["required"]), "separation_m": _finite(v["separation"])}
+            for pid, v in run.separation.people.items()
+        },
+        "safety_distance_m": float(safety_distance),
+        "events": [{"t": float(e.t), "kind": e.kind, "detail": e.detail} for e in r.events],
+    }
 
 
 def _table(rows: list[tuple[str, object]]) -> str:
@@ -105,12 +158,17 @@ def _table(rows: list[tuple[str, object]]) -> str:
 
 
 def run_cli(name: str, mode: str = "paper", json_path: str | None = None) -> dict:
-    """``hybrid-planner scenario run NAME|FILE``: a summary table on stdout, JSON optionally."""
+    """``hybrid-planner scenario run NAME|FILE``: a summary table on stdout, JSON optionally.
+
+    Returns what the JSON holds: the summary (per mode for ``both``), each mode's with its
+    :func:`run_series` under ``series``.
+    """
     scenario = load_scenario(name)
     modes = ("paper", "adaptive") if mode == "both" else (mode,)
-    runs = {m: run_scenario(scenario, mode=m)[0] for m in modes}
+    executed = {m: execute_scenario(scenario, mode=m) for m in modes}
+    runs = {m: run.summary for m, run in executed.items()}
     if len(modes) == 1:
-        summary = runs[modes[0]]
+        summary = dict(runs[modes[0]])
         print(_table(list(summary.items())))
     else:
         keys = [k for k in runs["paper"] if k not in ("scenario", "mode")]
@@ -121,11 +179,14 @@ def run_cli(name: str, mode: str = "paper", json_path: str | None = None) -> dic
             print(f"{k:<{width}}  {fmt(runs['paper'][k]):>12}  {fmt(runs['adaptive'][k]):>12}")
         summary = {
             "scenario": scenario.name,
-            "paper": runs["paper"],
-            "adaptive": runs["adaptive"],
+            "paper": dict(runs["paper"]),
+            "adaptive": dict(runs["adaptive"]),
             "reached_goal": all(r["reached_goal"] for r in runs.values()),
             "collisions": sum(r["collisions"] for r in runs.values()),
         }
+    for m, run in executed.items():
+        target = summary if len(modes) == 1 else summary[m]
+        target["series"] = run_series(run, scenario.safety_distance)
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
         Path(json_path).write_text(json.dumps(summary, indent=2) + "\n")

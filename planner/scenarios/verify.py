@@ -12,7 +12,7 @@ cylinders), not with the planner's directed-speed bound.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import fcl
 import numpy as np
@@ -30,6 +30,9 @@ class Verification:
     min_clearance_m: float  # smallest link-obstacle distance seen (0 when touching)
     samples: int
     first_collision_t: float | None
+    # (T,) [m] per tick i: the smallest link-obstacle distance over the sub-steps in
+    # (t[i-1], t[i]] (tick 0: q[0] alone); inf where no obstacle is present.
+    tick_clearance_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 def _urdf_cylinders(robot: RobotModel) -> list[tuple[int, np.ndarray, float, float]]:
@@ -103,6 +106,7 @@ def verify_trajectory(
     collisions = violations = samples = 0
     min_clear = np.inf
     first: float | None = None
+    per_tick = np.full(len(times), np.inf)
     for i in range(len(times)):
         if i == 0:
             qs, ts = q[:1], times[:1]
@@ -129,12 +133,13 @@ def verify_trajectory(
                         d = fcl.distance(link, ob, fcl.DistanceRequest(), fcl.DistanceResult())
                     d_min = min(d_min, max(d, 0.0))
             min_clear = min(min_clear, d_min)
+            per_tick[i] = min(per_tick[i], d_min)
             if d_min <= 0.0:
                 collisions += 1
                 first = float(ts[qi]) if first is None else first
             if d_min < safety_distance:
                 violations += 1
-    return Verification(collisions, violations, float(min_clear), samples, first)
+    return Verification(collisions, violations, float(min_clear), samples, first, per_tick)
 
 
 @dataclass(frozen=True)
@@ -166,6 +171,9 @@ class SeparationCheck:
     moving_ticks: int
     omnidirectional_violations: int = 0
     max_directed_speed_mps: float = 0.0  # largest v_r towards a person while the arm moved
+    # Per person id: (T,) [m] arrays ``required`` (S_p) and ``separation`` (the measured
+    # distance) at each tick the arm moved with that person present; NaN at the other ticks.
+    people: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
 
 
 def _axis_points(
@@ -191,6 +199,58 @@ def _towards(ob: Obstacle, p: np.ndarray, h: float = 1e-6) -> tuple[np.ndarray, 
     return -grad / np.maximum(n, 1e-12), ob.distance(p)
 
 
+def _required_separation(
+    robot: RobotModel,
+    q_prev: np.ndarray,
+    world: list[Obstacle],
+    before: np.ndarray,
+    velocity: np.ndarray,
+    params: object,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """S_p for every obstacle of ``world`` over one moving tick (see :class:`SeparationCheck`).
+
+    Args:
+        q_prev: (6,) [rad] the configuration at the tick's start.
+        before: (P, 3) [m] the axis points at the tick's start.
+        velocity: (P, 3) [m/s] their mean velocities over the tick.
+
+    Returns:
+        (W,) [m] S_p with the directed speed, (W,) [m] S_p with the omnidirectional speed
+        (the fixed safety distance for objects in both), and the largest directed speed
+        towards a person [m/s] (0 without people).
+    """
+    from planner.safety.separation import separation_margins
+
+    t_r, t_s = float(params.reaction_time_s), float(params.stopping_time_s)  # type: ignore[attr-defined]
+    s_max = float(params.max_stopping_distance_m)  # type: ignore[attr-defined]
+    near = float(params.constant_m)  # type: ignore[attr-defined]
+    fastest = float(np.max(np.linalg.norm(velocity, axis=1)))
+    # S_p towards people; objects only need the fixed safety distance (the floor).
+    floor = float(params.min_distance_m)  # type: ignore[attr-defined]
+    static = np.full(len(world), floor)
+    directed = np.zeros(len(world))
+    people = [k for k, o in enumerate(world) if o.role == "person"]
+    if people:
+        static[people] = separation_margins(
+            robot,
+            q_prev,
+            np.zeros_like(q_prev),
+            [world[k] for k in people],
+            params,  # type: ignore[arg-type]
+        )
+        for k in people:
+            u, dist = _towards(world[k], before)
+            directed[k] = (
+                fastest if dist.min() < near else max(0.0, float(np.max(np.einsum("pi,pi->p", velocity, u))))
+            )
+    person = np.zeros(len(world), dtype=bool)
+    person[people] = True
+    required = np.where(person, static + directed * t_r + np.minimum(directed * t_s / 2.0, s_max), floor)
+    required_omni = np.where(person, static + fastest * t_r + min(fastest * t_s / 2.0, s_max), floor)
+    top = float(directed[people].max()) if people else 0.0
+    return required, required_omni, top
+
+
 def separation_check(
     robot: RobotModel,
     times: np.ndarray,
@@ -200,16 +260,12 @@ def separation_check(
     max_step_m: float = 0.005,
 ) -> SeparationCheck:
     """Check every moving tick of ``q`` (T, 6) at ``times`` (T,) against S_p (see the class)."""
-    from planner.safety.separation import separation_margins
-
     cylinders, links = _link_objects(robot)
     frames = K.link_frames(robot, q)
-    t_r, t_s = float(params.reaction_time_s), float(params.stopping_time_s)  # type: ignore[attr-defined]
-    s_max = float(params.max_stopping_distance_m)  # type: ignore[attr-defined]
-    near = float(params.constant_m)  # type: ignore[attr-defined]
     violations = omni_violations = moving = 0
     min_sep = min_req = min_margin = np.inf
     top_dir = 0.0
+    per_person: dict[str, dict[str, np.ndarray]] = {}
     points = _axis_points(cylinders, frames[0], max_step_m)
     for i in range(1, len(times)):
         dt = times[i] - times[i - 1]
@@ -221,32 +277,8 @@ def separation_check(
             continue
         moving += 1
         velocity = (points - before) / dt  # (P, 3) [m/s] each point's speed over the tick
-        fastest = float(np.max(np.linalg.norm(velocity, axis=1)))
-        # S_p towards people; objects only need the fixed safety distance (the floor).
-        floor = float(params.min_distance_m)  # type: ignore[attr-defined]
-        static = np.full(len(world), floor)
-        directed = np.zeros(len(world))
-        people = [k for k, o in enumerate(world) if o.role == "person"]
-        if people:
-            static[people] = separation_margins(
-                robot,
-                q[i - 1],
-                np.zeros_like(q[i - 1]),
-                [world[k] for k in people],
-                params,  # type: ignore[arg-type]
-            )
-            for k in people:
-                u, dist = _towards(world[k], before)
-                directed[k] = (
-                    fastest
-                    if dist.min() < near
-                    else max(0.0, float(np.max(np.einsum("pi,pi->p", velocity, u))))
-                )
-            top_dir = max(top_dir, float(directed[people].max()))
-        person = np.zeros(len(world), dtype=bool)
-        person[people] = True
-        required = np.where(person, static + directed * t_r + np.minimum(directed * t_s / 2.0, s_max), floor)
-        required_omni = np.where(person, static + fastest * t_r + min(fastest * t_s / 2.0, s_max), floor)
+        required, required_omni, top = _required_separation(robot, q[i - 1], world, before, velocity, params)
+        top_dir = max(top_dir, top)
         for link, (frame, frame_T_cyl, _, _) in zip(links, cylinders, strict=True):
             T = frames[i, frame] @ frame_T_cyl
             link.setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
@@ -265,6 +297,19 @@ def separation_check(
             )
             violations += int(d < s_p)
             omni_violations += int(d < s_omni)
+            if ob.role == "person":
+                row = per_person.setdefault(
+                    ob.id,
+                    {"required": np.full(len(times), np.nan), "separation": np.full(len(times), np.nan)},
+                )
+                row["required"][i], row["separation"][i] = float(s_p), d
     return SeparationCheck(
-        violations, float(min_sep), float(min_req), float(min_margin), moving, omni_violations, top_dir
+        violations,
+        float(min_sep),
+        float(min_req),
+        float(min_margin),
+        moving,
+        omni_violations,
+        top_dir,
+        per_person,
     )
