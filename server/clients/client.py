@@ -65,12 +65,13 @@ def _ws_url(base_url: str, path: str) -> str:
 
 
 def _refused(url: str, exc: Exception) -> ClientError:
-    if isinstance(exc, InvalidStatus):
-        status = exc.response.status_code
-        body = exc.response.body.decode(errors="replace").strip() if exc.response.body else ""
-        return ClientError(
-            status, exc.response.reason_phrase, body or f"{url} refused the handshake{HANDSHAKE_HINT}"
-        )
+    if isinstance(exc, InvalidStatus):  # the handshake's HTTP answer, with the service's error body if any
+        r = exc.response
+        try:
+            body = json.loads(r.body or b"")
+            return ClientError(r.status_code, body["error"], body["detail"], body)
+        except (ValueError, TypeError, KeyError):
+            return ClientError(r.status_code, r.reason_phrase, f"{url} refused the handshake{HANDSHAKE_HINT}")
     return ClientError(0, type(exc).__name__, f"cannot reach {url}: {exc}")
 
 
