@@ -97,6 +97,13 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     return 0 if result.get("reached_goal") and result.get("collisions", 1) == 0 else 1
 
 
+def _png_path(text: str) -> str:
+    """``--plot``'s argument: a file name ending in .png."""
+    if Path(text).suffix.lower() != ".png" or not Path(text).stem:
+        raise argparse.ArgumentTypeError(f"expected a file name ending in .png, got {text!r}")
+    return text
+
+
 def _list_scenarios() -> None:
     """Every shipped scenario's name and whole description, wrapped to the terminal."""
     import shutil
@@ -198,6 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--plot",
         default=None,
         metavar="FILE.png",
+        type=_png_path,
         help="draw clearance, separation, events, joint angles and the tool path to FILE.png "
         "(with --mode both: FILE-paper.png and FILE-adaptive.png); needs matplotlib",
     )

@@ -96,7 +96,8 @@ def _distances(ax: Any, s: dict, colours: dict[str, str]) -> None:
     ax.set_ylim(bottom=0.0)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("distance [m]")
-    ax.set_title("Clearance to every obstacle; separation and S_p to each person while the arm moves")
+    title = "Clearance to every obstacle"
+    ax.set_title(title + ("; separation and S_p to each person while the arm moves" if people else ""))
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     ax.grid(alpha=0.3)
 

@@ -112,3 +112,28 @@ def test_plot_of_a_series_without_people_or_events(tmp_path):
     }
     path = plot_run(series, "empty world", tmp_path / "empty.png")
     assert _png_size(path)[0] > 0
+
+
+@pytest.mark.parametrize("name", ["run.pdf", "run", ".png"])
+def test_plot_wants_a_png_file_name(tmp_path, capsys, name):
+    """--plot refuses a name that is not FILE.png before anything runs (argparse: exit 2)."""
+    with pytest.raises(SystemExit) as exc:
+        cli_main(["scenario", "run", "paper-sim-1", "--plot", str(tmp_path / name)])
+    assert exc.value.code == 2
+    assert "ending in .png" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
+def test_one_mode_writes_the_named_png_and_a_series_beside_the_summary(tmp_path, capsys, default_db):
+    """One mode, a scenario with a box only: the figure is FILE.png itself, the series has no
+    people, and its clearance column gives the summary's minimum."""
+    plot, out = tmp_path / "sim1.png", tmp_path / "sim1.json"
+    assert cli_main(["scenario", "run", "paper-sim-1", "--json", str(out), "--plot", str(plot)]) == 0
+    assert _png_size(plot)[0] >= 800
+    assert [p.name for p in tmp_path.glob("*.png")] == ["sim1.png"]
+    data = json.loads(out.read_text())
+    series = data["series"]
+    assert series["people"] == {}
+    clearance = _values(series["min_clearance_m"])
+    assert len(clearance) == data["ticks"] + 1
+    assert clearance.min() == pytest.approx(data["min_clearance_m"], abs=1e-12)
