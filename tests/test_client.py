@@ -169,6 +169,22 @@ def test_feed_sender_acks_and_errors(service):
     c.put_obstacles([])
 
 
+def test_feed_sender_reports_a_connection_the_service_closed(service):
+    _, c = service
+
+    async def run() -> ClientError:
+        async with c.feed() as feed:
+            await feed.send({"stamp": 1.0, "obstacles": [], "pad": "x" * (2 << 20)})  # over max_body_bytes
+            with pytest.raises(ClientError) as err:
+                await feed.answer(timeout=10)
+            with pytest.raises(ClientError):
+                await feed.send({"stamp": 2.0, "obstacles": []})
+            return err.value
+
+    closed = asyncio.run(run())
+    assert closed.status == 0 and closed.error == "ConnectionClosed" and "1009" in closed.detail
+
+
 def test_the_token_on_rest_and_websockets(guarded):
     s = guarded
     with HybridPlannerClient(s.url) as anonymous, HybridPlannerClient(s.url, token=TOKEN) as c:
