@@ -7,20 +7,30 @@ stops them in reverse order, so the viewer's port is free when it returns.
 The database is loaded with :func:`planner.ensure_database` (settings ``db_step_deg`` and
 ``db_cell_m``): the cached file when there is one, else it is built once (with a progress bar)
 and cached. Tests pass a small one to :func:`open_runtime`.
+
+Start-up says what it does: one INFO line on the ``server.runtime`` logger per phase (``start-up:
+database …``, ``start-up: compiled kernels …``, ``start-up: planner warm-up …``), each with its time, so a
+first start that builds the database and compiles the numba kernels (minutes) is not a silent wait.
+numba keeps the compiled kernels on disk (``cache=True``: ``$NUMBA_CACHE_DIR``, else ``__pycache__`` beside
+each module), so the next start only loads them.
 """
 
 from __future__ import annotations
 
 import gc
 import logging
+import os
 import sys
+import time
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
+import planner as planner_package
 from planner import (
     ConfigurationDatabase,
     GridSpec,
@@ -30,6 +40,7 @@ from planner import (
     ensure_database,
     load_robot,
     scenario_names,
+    warm_up_omrm,
 )
 from server.errors import TaskConflict, error_body
 from server.live.control import ControlLoop
@@ -76,6 +87,55 @@ def grid_from(settings: Settings) -> GridSpec:
         origin=np.array(settings.grid_origin, dtype=float),
         cell=settings.grid_cell_m,
         shape=settings.grid_shape,
+    )
+
+
+def kernel_cache_dir() -> Path:
+    """Where numba keeps the planner's compiled kernels: ``$NUMBA_CACHE_DIR``, else the package's own tree."""
+    env = os.environ.get("NUMBA_CACHE_DIR")
+    return Path(env) if env else Path(planner_package.__file__ or ".").parent
+
+
+def _load_database(settings: Settings, robot: RobotModel) -> ConfigurationDatabase:
+    """``ensure_database`` with a line before and after: found (loaded) or built, and the time [s].
+
+    Its query kernels are loaded with the others (:func:`_load_kernels`) when ``settings.warm_up``.
+    """
+    log.info(
+        "start-up: database (%s, eta %g deg): loading, built once when missing…",
+        robot.name,
+        settings.db_step_deg,
+    )
+    wall0, t0 = time.time(), time.perf_counter()
+    database = ensure_database(
+        robot, settings.db_step_deg, settings.db_cell_m, progress=True, warm_up=not settings.warm_up
+    )
+    path = database.path
+    built = path is None or path.stat().st_mtime >= wall0 - 1.0
+    log.info(
+        "start-up: database %s %s in %.2f s",
+        "built" if built else "found",
+        path if path is not None else "(in memory only)",
+        time.perf_counter() - t0,
+    )
+    return database
+
+
+def _load_kernels(database: ConfigurationDatabase) -> None:
+    """Load (or, the first time, compile) the database's and OMRM's compiled kernels, with their time."""
+    where = kernel_cache_dir()
+    cached = sum(1 for _ in where.rglob("*.nbi")) if where.is_dir() else 0
+    if cached:
+        log.info("start-up: compiled kernels: loading from the cache in %s (%d entries)…", where, cached)
+    else:
+        log.info("start-up: compiled kernels: compiling, none cached in %s (a few minutes, once)…", where)
+    t0 = time.perf_counter()
+    database.warm_up()
+    warm_up_omrm(database)
+    log.info(
+        "start-up: compiled kernels %s in %.2f s",
+        "loaded" if cached else "compiled",
+        time.perf_counter() - t0,
     )
 
 
@@ -143,7 +203,9 @@ def _build(
     """Every part of the runtime, wired together and not yet started (the planner warmed up)."""
     planner = HybridPlanner(robot, database, grid_from(settings))
     if settings.warm_up:
-        log.info("planner warm-up took %.2f s", planner.warm_up())
+        _load_kernels(database)
+        log.info("start-up: planner warm-up (A*, eq. 5 step, motion checks, OMRM)…")
+        log.info("start-up: planner warm-up took %.2f s", planner.warm_up())
     world = World()
     state = RobotState(robot)
     operator = OperatorInputs(settings.safety_distance_m)
@@ -208,7 +270,7 @@ def open_runtime(
     """
     robot = robot if robot is not None else load_robot(settings.robot)
     if database is None:
-        database = ensure_database(robot, settings.db_step_deg, settings.db_cell_m, progress=True)
+        database = _load_database(settings, robot)
     rt = _build(settings, robot, database, start_viewer)
     switch = sys.getswitchinterval()
     if settings.gil_switch_interval_s is not None:

@@ -29,13 +29,18 @@ def uvicorn_options(settings: Settings) -> dict[str, Any]:
 
 
 def log_config() -> dict[str, Any]:
-    """uvicorn's logging configuration with :class:`~server.deps.RedactTokens` on every handler."""
+    """uvicorn's logging configuration with :class:`~server.deps.RedactTokens` on every handler.
+
+    The service's own ``server.*`` loggers (the start-up phases of ``server.runtime``, the viewer's
+    warnings) print at INFO through uvicorn's console handler, in its format.
+    """
     from uvicorn.config import LOGGING_CONFIG
 
     config = copy.deepcopy(LOGGING_CONFIG)
     config["filters"] = {"redact_tokens": {"()": RedactTokens}}
     for handler in config["handlers"].values():
         handler["filters"] = ["redact_tokens"]
+    config["loggers"]["server"] = {"handlers": ["default"], "level": "INFO", "propagate": False}
     return config
 
 
@@ -60,9 +65,11 @@ def serve(host: str = "127.0.0.1", port: int = 8000, viewer_port: int = 8080, ro
     model = load_robot(settings.robot)  # fail fast (the CLI prints RobotModelError nicely)
 
     def announce(rt: Runtime) -> None:
-        print(f"hybrid-planner: API docs  http://{host}:{port}/docs", flush=True)
+        api = f"http://{host}:{port}"
         viewer = f"http://{host}:{rt.viewer.port}" if rt.viewer is not None else "off"
+        print(f"hybrid-planner: API docs  {api}/docs", flush=True)
         print(f"hybrid-planner: viewer    {viewer}", flush=True)
+        print(f"hybrid-planner: ready: API on {api} (landing page /), viewer on {viewer}", flush=True)
 
     app = create_app(settings, robot=model, on_ready=announce)
     # uvicorn shuts down gracefully on SIGTERM (lifespan: the task is stopped, the arm halted, the

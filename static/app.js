@@ -14,7 +14,11 @@ async function setUpViewer() {
       $("viewer-link").hidden = true;
       return;
     }
-    const url = `${location.protocol}//${location.hostname}:${health.viewer_port}/`;
+    // The viewer is on this page's own host, at the port the service reports; behind a port
+    // mapping (docker -p 9090:8080) the published port differs: open this page with ?viewer_port=9090.
+    const published = params.get("viewer_port");
+    const port = published && /^[0-9]{1,5}$/.test(published) ? published : health.viewer_port;
+    const url = `${location.protocol}//${location.hostname}:${port}/`;
     $("viewer-frame").src = url;
     $("viewer-frame").hidden = false;
     $("viewer-link").href = url;

@@ -19,6 +19,7 @@ from server.live.state import OperatorInputs, RobotState
 from server.live.world import World
 from server.main import create_app
 from server.settings import Settings
+from server.viewer import legend
 from server.viewer import scene as viewer_module
 from server.viewer.scene import Viewer
 
@@ -266,3 +267,137 @@ def test_landing_page_and_viewer_render_in_headless_chromium():
                 ctx.close()
     assert stats["colours"] > 50, f"the canvas is (nearly) one colour: {stats}"
     assert stats["red"] > 500 and stats["blue"] > 200, f"no person or no robot drawn: {stats}"
+
+
+# --- reading the viewer: clearance warning, legend, camera, panel ---------------------------
+
+
+def test_too_close_is_strictly_below_the_safety_distance():
+    assert legend.too_close(0.019, 0.02) and legend.too_close(-0.079, 0.02)
+    assert not legend.too_close(0.02, 0.02) and not legend.too_close(0.5, 0.02)
+    assert not legend.too_close(None, 0.02) and not legend.too_close(float("inf"), 0.02)
+    assert legend.capsule_rgb(0.01, 0.02) == legend.CAPSULE_WARN_RGB != legend.CAPSULE_RGB
+    assert legend.capsule_rgb(0.03, 0.02) == legend.CAPSULE_RGB
+
+
+def _capsule_colours(viewer) -> set[tuple[int, int, int]]:
+    return {tuple(int(c) for c in shape.color) for shape in viewer.node("/robot/collision/shapes")}
+
+
+def test_capsules_and_clearance_turn_red_below_the_safety_distance(viewer, parts):
+    _, state, operator = parts  # safety distance 0.02 m
+    capsules = viewer.node("/robot/collision")
+    state.set_timings(clearance_m=0.05)
+    viewer.refresh()
+    assert _capsule_colours(viewer) == {legend.CAPSULE_RGB} and not any(c.visible for c in capsules)
+    assert legend.WARN_HEX not in viewer.node("status").content and "5.0 cm" in viewer.node("status").content
+    state.set_timings(clearance_m=-0.079)  # the arm is inside someone's margin
+    viewer.refresh()
+    assert viewer.capsule_colour == legend.CAPSULE_WARN_RGB
+    assert _capsule_colours(viewer) == {legend.CAPSULE_WARN_RGB}
+    assert all(c.visible for c in capsules), "red capsules hidden behind the checkbox"
+    assert legend.WARN_HEX in viewer.node("status").content and "-7.9 cm" in viewer.node("status").content
+    viewer.show_collision = False  # unticking the box does not hide a warning
+    assert all(c.visible for c in capsules)
+    state.set_timings(clearance_m=0.03)
+    viewer.refresh()
+    assert _capsule_colours(viewer) == {legend.CAPSULE_RGB} and not any(c.visible for c in capsules)
+    assert legend.WARN_HEX not in viewer.node("status").content
+    operator.safety_distance_m = 0.05  # the slider raised above the clearance: red again
+    viewer.refresh()
+    assert viewer.capsule_colour == legend.CAPSULE_WARN_RGB
+
+
+def test_the_panel_has_a_legend_of_every_colour(viewer):
+    text = viewer.node("legend").content
+    for what in ("person", "object", "path", "target", "safety"):
+        assert what in text
+    for rgb in (
+        legend.PERSON_RGB,
+        legend.OBSTACLE_RGB,
+        legend.PATH_RGB,
+        legend.TARGET_RGB,
+        legend.CAPSULE_RGB,
+    ):
+        assert legend.hex_colour(rgb) in text
+
+
+def _robot_box(with_robot: np.ndarray, without: np.ndarray) -> tuple[int, int, int, int] | None:
+    """Bounding box (x0, y0, x1, y1) [px] of the pixels the robot changes (shadows and blending: < 60 levels)."""
+    diff = np.abs(with_robot.astype(int) - without.astype(int)).max(axis=2)
+    ys, xs = np.nonzero(diff > 60)
+    if len(xs) < 200:
+        return None
+    return int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max())
+
+
+def _rgb(png: bytes) -> np.ndarray:
+    from io import BytesIO
+
+    from PIL import Image
+
+    return np.asarray(Image.open(BytesIO(png)).convert("RGB"))
+
+
+@pytest.mark.browser
+@pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason=f"{CHROMIUM} is absent: run `make browser-deps`")
+def test_the_arm_fills_the_view_at_1280x800_and_the_panel_covers_none_of_it():
+    from playwright.sync_api import sync_playwright
+
+    ARTIFACTS.mkdir(exist_ok=True)
+    app = app_with_viewer(free_port())
+    with ServerThread(app) as srv:
+        rt = app.state.runtime
+        rt.world.replace((person(), make_obstacle("box", "box", [0.45, 0.25, 0.4], size=[0.3, 0.1, 0.1])))
+        with sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
+            ctx = p.chromium.launch_persistent_context(
+                profile,
+                executable_path=CHROMIUM,
+                headless=True,
+                args=CHROMIUM_FLAGS,
+                viewport={"width": 1280, "height": 800},
+            )
+            try:
+                # The landing page at another host name: the iframe follows the page's host.
+                page = ctx.new_page()
+                page.goto(f"http://localhost:{srv.port}/?viewer_port={rt.viewer.port}")
+                page.wait_for_function("document.getElementById('viewer-frame').src !== ''", timeout=15_000)
+                assert (
+                    page.locator("#viewer-frame").get_attribute("src")
+                    == f"http://localhost:{rt.viewer.port}/"
+                )
+                page.close()
+
+                view = ctx.new_page()
+                view.goto(f"http://127.0.0.1:{rt.viewer.port}/")
+                canvas = view.locator("canvas").first
+                canvas.wait_for(timeout=20_000)
+                deadline = time.monotonic() + 30
+                while time.monotonic() < deadline:  # the scene streams in and fades in
+                    stats = _colourful(canvas.screenshot())
+                    if stats["red"] > 500 and stats["blue"] > 200:
+                        break
+                    time.sleep(0.5)
+                box = None
+                while box is None and time.monotonic() < deadline:
+                    time.sleep(1.0)
+                    robot = rt.viewer.node("/robot")
+                    shown = _rgb(view.screenshot(path=ARTIFACTS / "viewer-1280x800.png"))
+                    robot.visible = False
+                    time.sleep(1.0)
+                    hidden = _rgb(view.screenshot())
+                    robot.visible = True
+                    box = _robot_box(shown, hidden)
+                canvas_box = canvas.bounding_box()
+                panel = view.get_by_text("Start task").bounding_box()
+                cameras = [c.camera.position for c in rt.viewer.server.get_clients().values()]
+            finally:
+                ctx.close()
+    assert box is not None, "the robot is not visible in the viewer"
+    x0, y0, x1, y1 = box
+    assert (y1 - y0) / 800 >= 0.3, f"the arm is {y1 - y0} px tall in 800 px: the camera is too far ({box})"
+    assert canvas_box is not None and panel is not None
+    right = canvas_box["x"] + canvas_box["width"]
+    assert right <= panel["x"], f"the panel ({panel}) lies over the canvas ({canvas_box})"
+    assert canvas_box["x"] <= x0 and x1 <= right, "the arm is drawn where the panel is"
+    assert any(np.allclose(c, legend.CAMERA_POSITION, atol=0.05) for c in cameras), cameras

@@ -4,13 +4,16 @@ What it shows, refreshed by its own thread at ``rate_hz`` (off the request path)
 - the robot from our URDF (its cylinder visuals), posed from :class:`~server.live.state.RobotState`:
   one scene node per URDF link, all posed inside one ``server.atomic()`` block;
 - optionally the collision capsules (``RobotModel.capsule_*``), attached to their links so
-  they cost nothing per frame;
+  they cost nothing per frame; green, and red while the state's clearance is below the safety
+  distance (the status line's clearance figure turns red with them: :mod:`server.viewer.legend`);
 - the obstacles of the :class:`~server.live.world.World` when its version changes (people — capsules,
   or ids containing "person"/"human" — red and translucent);
 - the A* path (a spline through the waypoints) with start and goal markers;
 - a translucent ghost of an old configuration for ``FLASH_S`` [s] after a reconfiguration
   (:meth:`Viewer.flash_reconfiguration`, also triggered by ``reconfigure`` events).
 
+Every client starts with the camera on the arm and the workspace beside it; the panel sits in a
+fixed column beside the scene (it covers none of it) and ends with a legend of the colours.
 GUI: a draggable goal gizmo (written to :class:`~server.live.state.OperatorInputs`), start / stop task
 buttons, a safety-distance slider (OperatorInputs: the next task's safety distance), a scenario
 picker with replay / stop buttons, and a collision-geometry toggle. The buttons only call the
@@ -22,6 +25,8 @@ no gizmo, buttons, slider or picker.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import queue
 import threading
@@ -38,24 +43,23 @@ from server.live.world import World
 from server.settings import MIN_SAFETY_DISTANCE_M
 from server.viewer.geometry import wxyz_from_matrix, z_to
 from server.viewer.inputs import InputChecks
+from server.viewer.legend import (
+    CAMERA_LOOK_AT,
+    CAMERA_POSITION,
+    CAMERA_UP,
+    GHOST_RGB,
+    LEGEND_MD,
+    TARGET_RGB,
+    capsule_rgb,
+    status_markdown,
+)
+from server.viewer.markers import add_capsule, add_shape, draw_path, sync_obstacles
 from server.viewer.robot_visuals import urdf_links
 
 log = logging.getLogger(__name__)
 
 FLASH_S = 1.0
-PERSON_RGB = (220, 50, 50)
-OBSTACLE_RGB = (235, 160, 50)
-CAPSULE_RGB = (60, 200, 120)
-GHOST_RGB = (120, 170, 255)
 SLIDER_MAX_M = 0.2  # the safety-distance slider's top [m]
-
-
-def _is_person(o: Obstacle) -> bool:
-    """Drawn as a person: capsules, or ids naming one, unless the obstacle says it is an object."""
-    if getattr(o, "role", None) == "object":
-        return False
-    low = o.id.lower()
-    return o.kind == "capsule" or "person" in low or "human" in low
 
 
 class Viewer:
@@ -96,6 +100,7 @@ class Viewer:
         self._seen_world = self._seen_path = -1
         self._seen_event = 0
         self._seen_status = ""
+        self._capsule_colour: tuple[int, int, int] | None = None
         self._path_nodes: list[Any] = []
         self._ghost_until = 0.0
         self.draws = 0  # completed refreshes (tests wait on it)
@@ -186,7 +191,10 @@ class Viewer:
     # --- life cycle --------------------------------------------------------------------------
 
     def start(self) -> None:
-        self.server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
+        # viser prints a banner with its own URL whatever ``verbose`` says; behind the gate that URL
+        # is not the viewer's, and the service prints the right one.
+        with contextlib.redirect_stdout(io.StringIO()):
+            self.server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
         try:
             if self.server.get_port() != self.requested_port:
                 log.warning("viewer port %d busy; viser took %d", self.requested_port, self.server.get_port())
@@ -218,32 +226,21 @@ class Viewer:
 
     # --- scene ---------------------------------------------------------------------------
 
-    def _add_shape(
-        self, name: str, kind: str, dims: tuple[float, ...], rgb: tuple[int, int, int], **kw: Any
-    ) -> Any:
-        assert self.server is not None
-        scene = self.server.scene
-        if kind == "cylinder":
-            return scene.add_cylinder(name, radius=dims[0], height=dims[1], color=rgb, **kw)
-        if kind == "box":
-            return scene.add_box(name, dimensions=(dims[0], dims[1], dims[2]), color=rgb, **kw)
-        return scene.add_icosphere(name, radius=dims[0], color=rgb, subdivisions=2, **kw)
-
-    def _add_capsule(
-        self, name: str, radius: float, length: float, rgb: tuple[int, int, int], **kw: Any
-    ) -> None:
-        """A capsule along local z of ``name`` (an existing frame): cylinder plus two spheres."""
-        if length > 1e-9:
-            self._add_shape(f"{name}/body", "cylinder", (radius, length), rgb, **kw)
-        for end, z in (("a", -length / 2), ("b", length / 2)):
-            self._add_shape(f"{name}/{end}", "sphere", (radius,), rgb, position=(0.0, 0.0, z), **kw)
+    def _frame_camera(self, client: Any) -> None:
+        """Point a newly connected client's camera at the arm and its workspace."""
+        with client.atomic():
+            client.camera.up_direction = CAMERA_UP
+            client.camera.position = CAMERA_POSITION
+            client.camera.look_at = CAMERA_LOOK_AT
 
     def _build(self) -> None:
         server = self.server
         assert server is not None
         scene = server.scene
-        server.initial_camera.position = (1.3, -1.3, 1.0)
-        server.initial_camera.look_at = (0.0, 0.0, 0.3)
+        server.initial_camera.position = CAMERA_POSITION
+        server.initial_camera.look_at = CAMERA_LOOK_AT
+        server.initial_camera.up = CAMERA_UP
+        server.on_client_connect(self._frame_camera)
         scene.add_grid("/ground", width=3.0, height=3.0, cell_size=0.1, section_size=0.5)
         for root, opacity in (("/robot", None), ("/ghost", 0.35)):
             self._nodes[root] = scene.add_frame(root, show_axes=False, visible=root == "/robot")
@@ -252,7 +249,8 @@ class Viewer:
                 for k, v in enumerate(visuals):
                     R, t = v.link_T_visual[:3, :3], v.link_T_visual[:3, 3]
                     rgb = v.rgb if root == "/robot" else GHOST_RGB
-                    self._add_shape(
+                    add_shape(
+                        scene,
                         f"{root}/{link}/v{k}",
                         v.kind,
                         v.dims,
@@ -264,6 +262,7 @@ class Viewer:
         # Collision capsules, in the frame of the link that owns each one.
         r = self.robot
         self._nodes["/robot/collision"] = []
+        self._capsule_shapes: list[Any] = []
         for k in range(r.n_capsules):
             link = r.capsule_link[k]
             frame, frame_T_link = self._attach[link]
@@ -282,25 +281,33 @@ class Viewer:
                 wxyz=wxyz_from_matrix(z_to(axis)),
                 visible=False,
             )
-            self._add_capsule(
-                f"/robot/{link}/capsule{k}", float(r.capsule_radius[k]), length, CAPSULE_RGB, opacity=0.45
+            rgb = capsule_rgb(None, 0.0)
+            self._capsule_shapes += add_capsule(
+                scene, f"/robot/{link}/capsule{k}", float(r.capsule_radius[k]), length, rgb, opacity=0.45
             )
             self._nodes["/robot/collision"].append(node)
+        self._nodes["/robot/collision/shapes"] = self._capsule_shapes
         self._build_gui()
+        with server.gui.add_folder("Legend"):
+            self._nodes["legend"] = server.gui.add_markdown(LEGEND_MD)
 
     def _build_gui(self) -> None:
         server = self.server
         assert server is not None
         gui = server.gui
         # No share button: a share URL would tunnel this unauthenticated viewer to the internet.
-        gui.configure_theme(show_share_button=False)
+        gui.configure_theme(show_share_button=False, control_width="medium")
+        # Docked at the right edge, beside the canvas: the panel never covers the arm, the people or the path.
+        gui.main_panel.dock_right()
         self._status = gui.add_markdown("starting…")
+        self._nodes["status"] = self._status
         show = gui.add_checkbox("Show collision capsules", False, hint="the capsules the planner checks")
 
         @show.on_update
         def _(_: Any) -> None:
+            warn = self._capsule_colour is not None and self._capsule_colour != capsule_rgb(None, 0.0)
             for node in self._nodes["/robot/collision"]:
-                node.visible = bool(show.value)
+                node.visible = bool(show.value) or warn
 
         self._show_collision = show
         if not self.controls:
@@ -312,7 +319,7 @@ class Viewer:
         gizmo = server.scene.add_transform_controls(
             "/goal_gizmo", scale=0.15, disable_rotations=True, position=tuple(goal0)
         )
-        server.scene.add_icosphere("/goal_gizmo/ball", radius=0.02, color=(40, 110, 230))
+        server.scene.add_icosphere("/goal_gizmo/ball", radius=0.02, color=TARGET_RGB)
 
         @gizmo.on_update
         def _(event: Any) -> None:
@@ -381,7 +388,9 @@ class Viewer:
                 self._sync_obstacles(w.obstacles)
                 self._seen_world = w.version
             if s.path_version != self._seen_path:
-                self._draw_path(s.path, s.start, s.goal)
+                for handle in self._path_nodes:
+                    handle.remove()
+                self._path_nodes = draw_path(server.scene, s.path, s.start, s.goal)
                 self._seen_path = s.path_version
             for e in s.events:
                 if e.id > self._seen_event and e.kind == "reconfigure" and e.data:
@@ -391,16 +400,37 @@ class Viewer:
             if s.events:
                 self._seen_event = max(self._seen_event, s.events[-1].id)
             self._draw_flash(now)
-        age = w.feed_age(now)
+            self._colour_capsules(s.clearance_m)
         progress = "" if s.progress is None else f" {s.progress * 100:.0f}%"
-        status = (
-            f"**task** {s.task_state}{progress} · **world** v{w.version}, {len(w.obstacles)} obstacles · "
-            f"**feed** {'none' if age is None else f'{age:.1f} s ago'}"
+        status = status_markdown(
+            f"{s.task_state}{progress}",
+            w.version,
+            len(w.obstacles),
+            w.feed_age(now),
+            s.clearance_m,
+            self.operator.safety_distance_m,
         )
         if status != self._seen_status:
             self._status.content = status
             self._seen_status = status
         self.draws += 1
+
+    def _colour_capsules(self, clearance_m: float | None) -> None:
+        """Capsules red, and shown whatever the checkbox says, while the clearance is below the safety distance."""
+        rgb = capsule_rgb(clearance_m, self.operator.safety_distance_m)
+        if rgb == self._capsule_colour:
+            return
+        warn = rgb != capsule_rgb(None, 0.0)
+        for shape in self._capsule_shapes:
+            shape.color = rgb
+        for node in self._nodes["/robot/collision"]:
+            node.visible = warn or self.show_collision
+        self._capsule_colour = rgb
+
+    @property
+    def capsule_colour(self) -> tuple[int, int, int] | None:
+        """The collision capsules' colour as last drawn (RGB)."""
+        return self._capsule_colour
 
     def _draw_flash(self, now: float) -> None:
         flash = None
@@ -426,32 +456,7 @@ class Viewer:
 
     def _sync_obstacles(self, obstacles: tuple[Obstacle, ...]) -> None:
         assert self.server is not None
-        scene = self.server.scene
-        current = {o.id for o in obstacles}
-        for oid in list(self._obstacles):
-            if oid not in current:
-                self._obstacles.pop(oid)[1].remove()
-        for o in obstacles:
-            person = _is_person(o)
-            key = (o.kind, tuple(o.size), o.radius, o.length, person)
-            drawn = self._obstacles.get(o.id)
-            if drawn is not None and drawn[0] == key:
-                drawn[1].position, drawn[1].wxyz = o.position, o.orientation
-                continue
-            if drawn is not None:
-                drawn[1].remove()
-            name = f"/obstacles/{o.id}"
-            node = scene.add_frame(name, show_axes=False, position=o.position, wxyz=o.orientation)
-            rgb, opacity = (PERSON_RGB, 0.55) if person else (OBSTACLE_RGB, 0.85)
-            if o.kind == "capsule":
-                self._add_capsule(name, o.radius, o.length, rgb, opacity=opacity)
-            elif o.kind == "cylinder":
-                self._add_shape(f"{name}/shape", "cylinder", (o.radius, o.length), rgb, opacity=opacity)
-            elif o.kind == "box":
-                self._add_shape(f"{name}/shape", "box", tuple(o.size), rgb, opacity=opacity)
-            else:
-                self._add_shape(f"{name}/shape", "sphere", (o.radius,), rgb, opacity=opacity)
-            self._obstacles[o.id] = (key, node)
+        sync_obstacles(self.server.scene, self._obstacles, obstacles)
 
     @property
     def drawn_obstacles(self) -> tuple[str, ...]:
@@ -470,31 +475,3 @@ class Viewer:
         if name == "/path":
             return tuple(self._path_nodes)
         return self._nodes[name]
-
-    def _draw_path(self, path: np.ndarray | None, start: np.ndarray | None, goal: np.ndarray | None) -> None:
-        assert self.server is not None
-        scene = self.server.scene
-        for handle in self._path_nodes:
-            handle.remove()
-        nodes: list[Any] = []
-        if path is not None and len(path) >= 2:
-            nodes.append(
-                scene.add_spline_catmull_rom("/path/line", points=path, thickness=0.006, color=(30, 90, 220))
-            )
-        if path is not None and len(path):
-            nodes.append(
-                scene.add_point_cloud(
-                    "/path/waypoints",
-                    points=path.astype(np.float32),
-                    colors=(30, 90, 220),
-                    point_size=0.012,
-                    point_shape="circle",
-                )
-            )
-        if start is not None:
-            nodes.append(
-                scene.add_icosphere("/path/start", radius=0.025, color=(40, 200, 80), position=start)
-            )
-        if goal is not None:
-            nodes.append(scene.add_icosphere("/path/goal", radius=0.025, color=(230, 60, 60), position=goal))
-        self._path_nodes = nodes
