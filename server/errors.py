@@ -2,9 +2,9 @@
 
 :class:`ServiceError` is the root of what the service itself refuses (an unknown id, a busy arm);
 the planner's own refusals are :class:`planner.PlannerError`. :data:`STATUS` maps both trees to
-HTTP statuses. Every error body is ``{"error": <class name or HTTP phrase>, "detail": <message or
-list>}``; validation errors add ``"message"``, a one-line summary. Unknown exceptions become a
-generic 500 (the traceback goes to the log, never into the body).
+HTTP statuses. Every error body is ``{"error": <class name or HTTP phrase>, "detail": <one line of
+text>}`` (:func:`error_reply`); validation errors add ``"errors"``, one entry per bad field.
+Unknown exceptions become a generic 500 (the traceback goes to the log, never into the body).
 """
 
 from __future__ import annotations
@@ -131,19 +131,27 @@ def summary(errors: list[dict[str, Any]]) -> str:
     return "; ".join(f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in errors)
 
 
+def error_reply(status: int, error: str, detail: str, **extra: Any) -> JSONResponse:
+    """The one error body: ``{"error", "detail", **extra}`` (``schemas.ErrorBody``)."""
+    return JSONResponse({"error": error, "detail": detail, **extra}, status_code=status)
+
+
+def validation_reply(errors: list[dict[str, Any]]) -> JSONResponse:
+    """422 ``ValidationError``: ``detail`` the :func:`summary`, ``errors`` the entries."""
+    return error_reply(422, "ValidationError", summary(errors), errors=errors)
+
+
 async def _domain_error(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, PlannerError | ServiceError)
     code = status_for(exc)
     if code == 500:
         log.error("unmapped %s on %s", type(exc).__name__, request.url.path, exc_info=exc)
-    return JSONResponse(error_body(exc), status_code=code)
+    return error_reply(code, **error_body(exc))
 
 
 async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, RequestValidationError)
-    errors = validation_errors(exc.errors())
-    body = {"error": "ValidationError", "detail": errors, "message": summary(errors)}
-    return JSONResponse(body, status_code=422)
+    return validation_reply(validation_errors(exc.errors()))
 
 
 def _unparsable_body(cause: BaseException) -> JSONResponse:
@@ -154,21 +162,25 @@ def _unparsable_body(cause: BaseException) -> JSONResponse:
         why = "body is not UTF-8"
     else:
         why = f"body could not be decoded ({type(cause).__name__})"
-    errors = [{"loc": ["body"], "msg": f"JSON decode error: {why}", "type": "json_invalid"}]
-    return JSONResponse({"error": "ValidationError", "detail": errors, "message": summary(errors)}, 422)
+    return validation_reply([{"loc": ["body"], "msg": f"JSON decode error: {why}", "type": "json_invalid"}])
 
 
 async def _http_error(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, HTTPException)
     if exc.status_code == 400 and exc.__cause__ is not None:  # fastapi: "error parsing the body"
         return _unparsable_body(exc.__cause__)
-    body = {"error": HTTPStatus(exc.status_code).phrase, "detail": exc.detail}
-    return JSONResponse(body, status_code=exc.status_code, headers=exc.headers)
+    phrase = HTTPStatus(exc.status_code).phrase
+    detail = str(exc.detail)
+    if exc.status_code in (404, 405) and detail == phrase:  # no such route, or not with this method
+        detail = f"no route {request.method} {request.url.path}; the API's routes are listed at /docs"
+    reply = error_reply(exc.status_code, phrase, detail)
+    reply.headers.update(exc.headers or {})
+    return reply
 
 
 async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
     log.error("unhandled error on %s %s", request.method, request.url.path, exc_info=exc)
-    return JSONResponse({"error": "InternalError", "detail": "internal server error"}, status_code=500)
+    return error_reply(500, "InternalError", "internal server error")
 
 
 def install(app: FastAPI) -> None:

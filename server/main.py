@@ -12,7 +12,7 @@ from fastapi.staticfiles import StaticFiles
 from planner import ConfigurationDatabase, RobotModel
 from server import errors
 from server.api.middleware import BodySizeLimit, OriginCheck
-from server.api.routes import api_router
+from server.api.routes import api_router, pages, unknown
 from server.deps import SelectSubprotocol, redact_tokens_in_logs
 from server.runtime import Runtime, open_runtime
 from server.settings import Settings
@@ -53,7 +53,9 @@ def create_app(
             yield
         app.state.runtime = None
 
-    app = FastAPI(title="hybrid-planner", version="0.1.0", lifespan=lifespan)
+    # /docs and /redoc: server.api.routes.pages, with their assets from a package (no CDN)
+    app = FastAPI(title="hybrid-planner", version="0.1.0", lifespan=lifespan, docs_url=None, redoc_url=None)
+    app.openapi = pages.openapi_for(app, token=bool(settings.token_value))  # type: ignore[method-assign]
     app.state.settings = settings  # for server.serve.uvicorn_options before the lifespan has run
     errors.install(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
@@ -66,5 +68,7 @@ def create_app(
     )
     app.add_middleware(SelectSubprotocol)
     app.include_router(api_router)
+    unknown.install(app)  # a WebSocket to an unknown path: 404
+    app.mount(pages.DOCS_ASSETS_URL, StaticFiles(directory=pages.DOCS_ASSETS), name="docs-assets")
     app.mount("/static", StaticFiles(directory=settings.static_dir), name="static")
     return app

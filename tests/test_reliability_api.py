@@ -119,7 +119,7 @@ BAD_OBSTACLE = st.one_of(
 
 
 def _loc_names(body: dict[str, Any]) -> str:
-    return json.dumps([e.get("loc") for e in body["detail"]]) + body.get("message", "")
+    return json.dumps([e.get("loc") for e in body.get("errors", [])]) + body["detail"]
 
 
 @pytest.fixture(scope="module")

@@ -184,4 +184,4 @@ def test_no_error_body_carries_a_stack_trace(monkeypatch: pytest.MonkeyPatch) ->
     for r in responses:
         assert r.status_code >= 400, r.request.url
         assert not TRACE_MARKERS.search(r.text), (r.request.method, r.request.url, r.text)
-        assert set(r.json()) <= {"error", "detail", "message"}
+        assert set(r.json()) <= {"error", "detail", "errors"}

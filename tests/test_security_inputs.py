@@ -133,7 +133,7 @@ def test_replay_of_a_path_answers_the_same_422_whatever_the_file(http: httpx.Cli
         assert "root:" not in r.text
         bodies.append(r.json())
     assert all(b == bodies[0] for b in bodies), bodies
-    assert "scenario" in bodies[0]["message"]  # names the field
+    assert "scenario" in bodies[0]["detail"]  # names the field
     assert http.get("/replay").json() == before  # nothing started
     assert http.get("/health").status_code == 200
 

@@ -87,7 +87,7 @@ def test_fk_matches_the_planner(client, ur5e, rng):
     body = r.json()
     T = tool_transform(ur5e, q)[0]
     np.testing.assert_allclose(body["tool_position"], T[:3, 3], atol=1e-12)
-    assert set(body["frames"]) == set(ur5e.frame_names)
+    assert set(body["frames"]) >= set(ur5e.frame_names)
     F = link_frames(ur5e, q)[0]
     for i, name in enumerate(ur5e.frame_names):
         frame = body["frames"][name]
@@ -115,16 +115,16 @@ def test_fk_nan_is_422_naming_the_field(client):
     )
     assert r.status_code == 422
     body = r.json()
-    assert body["detail"][0]["loc"] == ["body", "q", 1]
-    assert "finite" in body["message"] and "body.q.1" in body["message"]
-    assert "input" not in body["detail"][0]  # the input is not echoed back
+    assert body["errors"][0]["loc"] == ["body", "q", 1]
+    assert "finite" in body["detail"] and "body.q.1" in body["detail"]
+    assert "input" not in body["errors"][0]  # the input is not echoed back
 
 
 @pytest.mark.parametrize("q", [[0.0] * 5, [0.0] * 7, [], "zeros"])
 def test_fk_needs_exactly_six_numbers(client, q):
     r = client.post("/fk", json={"q": q})
     assert r.status_code == 422
-    assert r.json()["detail"][0]["loc"][:2] == ["body", "q"]
+    assert r.json()["errors"][0]["loc"][:2] == ["body", "q"]
 
 
 def test_fk_outside_joint_limits_is_422(client):
@@ -183,7 +183,7 @@ def test_unknown_kind_lists_the_allowed_kinds(client):
     r = client.put("/obstacles", json={"obstacles": [{**BOX, "kind": "cone"}]})
     assert r.status_code == 422
     for kind in planner.KINDS:
-        assert kind in r.json()["message"]
+        assert kind in r.json()["detail"]
 
 
 @pytest.mark.parametrize(
@@ -204,15 +204,15 @@ def test_unknown_kind_lists_the_allowed_kinds(client):
 def test_bad_obstacle_fields_are_422_naming_the_field(client, obstacle, where, words):
     r = client.put("/obstacles", json={"obstacles": [obstacle]})
     assert r.status_code == 422, r.text
-    assert where in r.json()["message"] and words in r.json()["message"], r.json()["message"]
+    assert where in r.json()["detail"] and words in r.json()["detail"], r.json()["detail"]
 
 
 def test_repeated_ids_and_too_many_obstacles_are_422(client):
     r = client.put("/obstacles", json={"obstacles": [SPHERE, SPHERE]})
-    assert r.status_code == 422 and "ball" in r.json()["message"]
+    assert r.status_code == 422 and "ball" in r.json()["detail"]
     many = [{**SPHERE, "id": f"s{i}"} for i in range(65)]
     r = client.put("/obstacles", json={"obstacles": many})
-    assert r.status_code == 422 and "64" in r.json()["message"]
+    assert r.status_code == 422 and "64" in r.json()["detail"]
 
 
 def test_a_failed_put_leaves_the_world_unchanged(client):
@@ -224,7 +224,7 @@ def test_a_failed_put_leaves_the_world_unchanged(client):
     assert "post" in r.json()["detail"] and "quaternion" in r.json()["detail"]
     nan = json.dumps({"obstacles": [SPHERE, {**CAPSULE, "radius": float("nan")}]})
     r = client.put("/obstacles", content=nan, headers={"content-type": "application/json"})
-    assert r.status_code == 422 and "obstacles.1.capsule.radius" in r.json()["message"]
+    assert r.status_code == 422 and "obstacles.1.capsule.radius" in r.json()["detail"]
     assert client.get("/obstacles").json() == before
 
 

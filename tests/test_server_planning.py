@@ -88,13 +88,13 @@ def test_path_errors(client):
     assert "cut off" in error(client.post("/path", json=body), 409, "NoPath")
     nan = '{"start": [NaN, 0.1, 0.3], "goal": [0.4, 0.2, 0.3]}'
     r = client.post("/path", content=nan, headers={"content-type": "application/json"})
-    assert r.status_code == 422 and "finite" in r.json()["message"]
+    assert r.status_code == 422 and "finite" in r.json()["detail"]
     r = client.post("/path", json={"start": [0.4, 0.1], "goal": GOAL})
-    assert r.status_code == 422 and "start" in r.json()["message"]
+    assert r.status_code == 422 and "start" in r.json()["detail"]
     r = client.post("/path", json={"start": [0.4, 0.1, 0.3], "goal": GOAL, "safety_distance": -0.1})
     assert r.status_code == 422
     r = client.post("/path", json={"start": [0.4, 0.1, 0.3], "goal": GOAL, "obstacles": [BOX, BOX]})
-    assert r.status_code == 422 and "unique" in r.json()["message"]
+    assert r.status_code == 422 and "unique" in r.json()["detail"]
 
 
 # --- /reconfigure ----------------------------------------------------------------------------
@@ -126,7 +126,7 @@ def test_reconfigure_errors(client):
     r = client.post("/reconfigure", json={"position": [2.0, 0.0, 0.3], "q": PAPER_START_Q})
     assert "out of reach" in error(r, 422, "UnreachableTarget")
     r = client.post("/reconfigure", json={"position": GOAL, "q": PAPER_START_Q[:5]})
-    assert r.status_code == 422 and "q" in r.json()["message"]
+    assert r.status_code == 422 and "q" in r.json()["detail"]
     r = client.post("/reconfigure", json={"position": GOAL, "q": [7.0, *PAPER_START_Q[1:]]})
     assert "outside" in error(r, 422, "InvalidInput")
     nan = '{"position": [0.45, 0.25, 0.25], "q": [NaN, 0, 0, 0, 0, 0]}'

@@ -102,10 +102,19 @@ def _prepare(
 
 def _verify_start(checker: FclChecker, q_cur: np.ndarray, ob: ObstacleSet, d_s: float) -> None:
     if not checker.is_free(q_cur, ob, d_s):
-        d = checker.distance(q_cur, ob)
+        d = checker.pair_distances(q_cur, ob)  # (K, M) [m], -1 where a capsule overlaps an obstacle
+        k, m = np.unravel_index(np.argmin(d), d.shape) if d.size else (0, 0)
+        if d.size == 0 or d[k, m] >= d_s:
+            why = "the start configuration collides with itself or is below the mounting plane"
+        else:
+            link, oid = checker.robot.capsule_link[k], ob.obstacles[m].id
+            if d[k, m] < 0:
+                why = f"the start configuration collides: its {link} is in contact with obstacle {oid!r}"
+            else:
+                why = f"the start configuration is too close: its {link} is {d[k, m] * 100:.1f} cm from obstacle {oid!r}"
+            why += f" (safety distance {d_s * 100:g} cm)"
         raise StartInCollision(
-            f"the current configuration collides (FCL distance {d:.4f} m, safety distance {d_s} m, "
-            "or a self/plane collision); move it clear before asking for a reconfiguration"
+            f"{why}; move the arm clear (or the obstacle away) before asking for a reconfiguration"
         )
 
 

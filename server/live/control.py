@@ -164,7 +164,7 @@ class ControlLoop:
             stale = age is not None and age > self.stale_after_s
             if stale != self._stale:
                 if stale:
-                    self._halt_stale(f"obstacle feed silent for {age:.3f} s: arm halted")
+                    self._halt_stale(f"obstacle feed silent for {age:.3f} s", "arm halted")
                 else:
                     self._stale = False
                     self.state.record("feed_ok", "obstacle feed back")
@@ -199,7 +199,7 @@ class ControlLoop:
                 if age is None or age <= self.stale_after_s:
                     self.driver.command(target)
                     return True
-                self._halt_stale(f"obstacle feed silent for {age:.3f} s (during a tick): arm halted")
+                self._halt_stale(f"obstacle feed silent for {age:.3f} s (during a tick)", "arm halted")
         self._tell_halt(self._controller, now)
         return False
 
@@ -210,12 +210,18 @@ class ControlLoop:
         if reason is not None:
             self._tell(controller, "on_halt", now, reason)
 
-    def _halt_stale(self, reason: str) -> None:
-        """Halt for a stale feed and record it (caller holds ``_drive_lock``); the controller is told later."""
+    def _halt_stale(self, silent: str, halted: str) -> None:
+        """Halt for a stale feed and record it (caller holds ``_drive_lock``); the controller is told later.
+
+        The event says ``halted`` only while a task drives the arm; with none it says the feed is
+        stale and that a task would hold until fresh data.
+        """
         self._stale = True
         self.driver.halt()
         self.state.set_q(self.driver.read())
-        self.state.record("feed_stale", reason)
+        reason = f"{silent}: {halted}"
+        idle = f"{silent}: feed stale (no task is running; a task would hold until fresh data)"
+        self.state.record("feed_stale", reason if self._controller is not None else idle)
         self._halt_untold = reason
 
     def _watch(self) -> None:
@@ -229,7 +235,7 @@ class ControlLoop:
             with self._drive_lock:
                 age = self.world.snapshot().feed_age(time.monotonic())
                 if not self._stale and age is not None and age > self.stale_after_s:
-                    self._halt_stale(f"obstacle feed silent for {age:.3f} s: arm halted by the watchdog")
+                    self._halt_stale(f"obstacle feed silent for {age:.3f} s", "arm halted by the watchdog")
             self._wake.set()  # the loop tells the controller as soon as it is free
 
     @staticmethod

@@ -3,8 +3,7 @@
 from fastapi import APIRouter
 
 from server.api.routes import feed, health, obstacles, pages, planning, robot, scenarios, stream, tasks
-from server.api.schemas.common import ERROR_RESPONSES
 
-api_router = APIRouter(responses=ERROR_RESPONSES)
+api_router = APIRouter()  # each route lists the errors it can return (schemas.error_responses)
 for module in (pages, health, robot, obstacles, planning, tasks, scenarios, feed, stream):
     api_router.include_router(module.router)

@@ -1,13 +1,13 @@
 from fastapi import APIRouter
 
-from server.api.schemas import ControlStats, HealthResponse
+from server.api.schemas import ControlStats, HealthResponse, error_responses
 from server.deps import Authorized, ControlDep, RuntimeDep
 
 router = APIRouter(tags=["service"])
 PATH_KEYS = frozenset({"path"})  # summary entries that name a file: never on /health
 
 
-@router.get("/health")
+@router.get("/health", responses=error_responses())
 async def health(rt: RuntimeDep) -> HealthResponse:
     """Liveness and a summary: robot, database, world version, obstacle feed age.
 
@@ -27,14 +27,14 @@ async def health(rt: RuntimeDep) -> HealthResponse:
     )
 
 
-@router.get("/stats")
+@router.get("/stats", responses=error_responses())
 def stats(control: ControlDep) -> ControlStats:
     """Control loop: tick compute time and decision latency (a world version's arrival to the
     end of the first tick that planned with it) over the recent window [ms]."""
     return ControlStats(**control.stats())
 
 
-@router.delete("/stats", dependencies=[Authorized])
+@router.delete("/stats", dependencies=[Authorized], responses=error_responses(401, 403))
 def reset_stats(control: ControlDep) -> ControlStats:
     """Clear the recent windows (tick count stays); returns the emptied statistics."""
     control.reset_stats()

@@ -38,6 +38,7 @@ from server.api.schemas import (
     ReconfigureRequest,
     ReconfigureResponse,
     TimingSummary,
+    error_responses,
 )
 from server.deps import RuntimeDep
 from server.live.request_obstacles import request_world
@@ -45,7 +46,7 @@ from server.live.state import RobotState
 from server.live.world import World
 from server.settings import Settings
 
-router = APIRouter(tags=["planning"])
+router = APIRouter(tags=["planning"], responses=error_responses(403, 409, 413, 422))
 
 
 def _json(model: BaseModel) -> Response:

@@ -5,13 +5,13 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from planner import list_scenarios, load_shipped_scenario
-from server.api.schemas import ReplayPublic, ReplayRequest, ScenarioPublic
+from server.api.schemas import ReplayPublic, ReplayRequest, ScenarioPublic, error_responses
 from server.deps import Authorized, ReplayDep
 
 router = APIRouter(tags=["scenarios"])
 
 
-@router.get("/scenarios")
+@router.get("/scenarios", responses=error_responses())
 def scenarios() -> list[ScenarioPublic]:
     """Every shipped scenario: goal, start, duration and obstacle ids."""
     out = []
@@ -31,12 +31,12 @@ def scenarios() -> list[ScenarioPublic]:
     return out
 
 
-@router.get("/replay")
+@router.get("/replay", responses=error_responses())
 def replay_status(replay: ReplayDep) -> ReplayPublic:
     return ReplayPublic(**replay.status())
 
 
-@router.post("/replay", dependencies=[Authorized])
+@router.post("/replay", dependencies=[Authorized], responses=error_responses(401, 403, 404, 413, 422))
 def start_replay(body: ReplayRequest, replay: ReplayDep) -> ReplayPublic:
     """Replay a shipped scenario's obstacles into the world through the feed's ingestion path.
 
@@ -49,7 +49,7 @@ def start_replay(body: ReplayRequest, replay: ReplayDep) -> ReplayPublic:
     return ReplayPublic(**replay.status())
 
 
-@router.delete("/replay", dependencies=[Authorized])
+@router.delete("/replay", dependencies=[Authorized], responses=error_responses(401, 403))
 def stop_replay(replay: ReplayDep) -> ReplayPublic:
     replay.stop()
     return ReplayPublic(**replay.status())

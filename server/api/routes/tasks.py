@@ -4,13 +4,18 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Response, status
 
-from server.api.schemas import TaskCreate, TaskPublic
+from server.api.schemas import TaskCreate, TaskPublic, error_responses
 from server.deps import Authorized, TasksDep
 
 router = APIRouter(prefix="/tasks", tags=["tasks"])
 
 
-@router.post("", dependencies=[Authorized], status_code=status.HTTP_201_CREATED)
+@router.post(
+    "",
+    dependencies=[Authorized],
+    status_code=status.HTTP_201_CREATED,
+    responses=error_responses(401, 403, 409, 413, 422),
+)
 def start_task(body: TaskCreate, tasks: TasksDep, response: Response) -> TaskPublic:
     """Start executing: the control loop steps the hybrid planner against the live world at the control rate.
 
@@ -30,19 +35,19 @@ def start_task(body: TaskCreate, tasks: TasksDep, response: Response) -> TaskPub
     return TaskPublic(**task.public())
 
 
-@router.get("")
+@router.get("", responses=error_responses())
 def list_tasks(tasks: TasksDep) -> list[TaskPublic]:
     """The most recent tasks, oldest first (the last one may be active)."""
     return [TaskPublic(**t.public()) for t in tasks.list()]
 
 
-@router.get("/{task_id}")
+@router.get("/{task_id}", responses=error_responses(404))
 def get_task(task_id: str, tasks: TasksDep) -> TaskPublic:
     """State, progress, timings and events of a task; 404 for an unknown id."""
     return TaskPublic(**tasks.get(task_id).public())
 
 
-@router.delete("/{task_id}", dependencies=[Authorized])
+@router.delete("/{task_id}", dependencies=[Authorized], responses=error_responses(401, 403, 404))
 def stop_task(task_id: str, tasks: TasksDep) -> TaskPublic:
     """Stop a task: the arm halts and holds where it is. An ended task is returned unchanged."""
     return TaskPublic(**tasks.stop(task_id).public())

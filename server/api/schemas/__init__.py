@@ -7,7 +7,7 @@ Frames and units: positions in the robot base frame [m], quaternions ``wxyz``, j
 """
 
 from server.api.schemas.common import (
-    ERROR_RESPONSES,
+    ERROR_TEXT,
     MAX_COORD_M,
     MAX_EXTENT_M,
     MAX_OBSTACLES,
@@ -21,6 +21,7 @@ from server.api.schemas.common import (
     Strict,
     Vec3,
     Wxyz,
+    error_responses,
 )
 from server.api.schemas.events import EventPublic
 from server.api.schemas.planning import (
@@ -59,7 +60,7 @@ from server.api.schemas.world import (
 )
 
 __all__ = [
-    "ERROR_RESPONSES",
+    "ERROR_TEXT",
     "MAX_COORD_M",
     "MAX_EXTENT_M",
     "MAX_OBSTACLES",
@@ -109,4 +110,5 @@ __all__ = [
     "Vec3",
     "WorldPublic",
     "Wxyz",
+    "error_responses",
 ]

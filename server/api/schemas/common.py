@@ -15,6 +15,40 @@ MAX_COORD_M = 10.0  # |x|, |y|, |z| of any position [m]
 MAX_EXTENT_M = 10.0  # largest radius, length or box edge [m]
 MAX_SPEED_M_S = 20.0  # largest obstacle velocity component [m/s]
 
+# The request models' examples: the paper's simulation set-up (scenario paper-sim-1).
+EXAMPLE_Q = [
+    3.088992,
+    -1.761026,
+    1.896187,
+    -1.729074,
+    -1.612932,
+    0.0,
+]  # [rad], tool at EXAMPLE_START, gripper down
+EXAMPLE_START = [0.42, 0.10, 0.26]  # [m]
+EXAMPLE_GOAL = [0.45, 0.25, 0.25]  # [m], below EXAMPLE_BOX
+EXAMPLE_BOX = {
+    "id": "box",
+    "kind": "box",
+    "position": [0.45, 0.25, 0.4],
+    "size": [0.3, 0.1, 0.1],
+    "role": "object",
+}
+EXAMPLE_PERSON = {
+    "id": "person-1",
+    "kind": "capsule",
+    "position": [-0.3, -0.6, 0.7],
+    "radius": 0.15,
+    "length": 0.9,
+    "velocity": [0.0, 0.1, 0.0],
+    "role": "person",
+}
+
+
+def examples(*bodies: dict[str, Any]) -> ConfigDict:
+    """``model_config`` of a strict request model whose OpenAPI examples are ``bodies``."""
+    return ConfigDict(extra="forbid", json_schema_extra={"examples": list(bodies)})
+
+
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Coord = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-MAX_COORD_M, le=MAX_COORD_M)]
 Extent = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0.0, le=MAX_EXTENT_M)]
@@ -40,27 +74,32 @@ class Strict(BaseModel):
 
 
 class ErrorBody(BaseModel):
-    """Every error response: ``error`` names what went wrong, ``detail`` says why (a message, or for a
-    validation error one entry per bad field: ``loc``, ``msg``, ``type``, ``ctx`` with the allowed range)."""
+    """Every error response: ``error`` names what went wrong, ``detail`` says why in one line of text.
+
+    Validation errors (422) add ``errors``: one entry per bad field (``loc``, ``msg``, ``type``,
+    ``ctx`` with the allowed range); other errors may add fields of their own.
+    """
+
+    model_config = ConfigDict(extra="allow")
 
     error: str = Field(
         description="exception class or HTTP phrase, e.g. ValidationError, NoPath, Unauthorized"
     )
-    detail: str | list[dict[str, Any]] = Field(
-        description="the reason; validation errors: one entry per field"
-    )
-    message: str | None = Field(None, description="validation errors: a one-line summary")
+    detail: str = Field(description="the reason and what is allowed, one line")
+    errors: list[dict[str, Any]] | None = Field(None, description="validation errors: one entry per field")
 
 
-ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
-    code: {"model": ErrorBody, "description": text}
-    for code, text in (
-        (401, "missing or wrong token (write endpoints, when a token is configured)"),
-        (404, "unknown id, robot or scenario"),
-        (409, "no free configuration or path; the arm is busy"),
-        (413, "request body over the limit"),
-        (422, "invalid input: the field and the allowed range"),
-        (500, "internal error (never with a stack trace)"),
-        (503, "the configuration database is unusable"),
-    )
+ERROR_TEXT: dict[int, str] = {
+    401: "missing or wrong token (the service has a token)",
+    403: "the request's Origin is not allowed (a page of another site)",
+    404: "unknown id or scenario",
+    409: "no free configuration or path, or the arm is busy",
+    413: "request body over the limit",
+    422: "invalid input: the field and the allowed range",
+    500: "internal error (never with a stack trace)",
 }
+
+
+def error_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` for the error statuses ``codes`` (500 is always added)."""
+    return {code: {"model": ErrorBody, "description": ERROR_TEXT[code]} for code in sorted({*codes, 500})}

@@ -10,7 +10,17 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from server.api.schemas.common import MAX_OBSTACLES, JointVector, Strict, Vec3
+from server.api.schemas.common import (
+    EXAMPLE_BOX,
+    EXAMPLE_GOAL,
+    EXAMPLE_Q,
+    EXAMPLE_START,
+    MAX_OBSTACLES,
+    JointVector,
+    Strict,
+    Vec3,
+    examples,
+)
 from server.api.schemas.events import EventPublic
 from server.api.schemas.world import ObstacleIn, unique_ids
 
@@ -34,6 +44,8 @@ class _WithObstacles(Strict):
 
 
 class PathRequest(_WithObstacles):
+    model_config = examples({"start": EXAMPLE_START, "goal": EXAMPLE_GOAL, "obstacles": [EXAMPLE_BOX]})
+
     start: Vec3 = Field(description="tool start position [m]")
     goal: Vec3 = Field(description="tool goal position [m]")
     ee_clearance: SafetyDistance | None = Field(
@@ -55,6 +67,8 @@ class PathResponse(BaseModel):
 
 
 class ReconfigureRequest(_WithObstacles):
+    model_config = examples({"position": EXAMPLE_GOAL, "q": EXAMPLE_Q, "obstacles": [EXAMPLE_BOX]})
+
     position: Vec3 = Field(description="target tool position x_k [m]")
     q: JointVector = Field(description="current configuration [rad]")
     refine: bool = Field(True, description="damped least-squares refinement of the picked candidate")
@@ -83,6 +97,8 @@ class ReconfigureResponse(BaseModel):
 
 
 class PlanRequest(_WithObstacles):
+    model_config = examples({"goal": EXAMPLE_GOAL, "q_start": EXAMPLE_Q, "obstacles": [EXAMPLE_BOX]})
+
     goal: Vec3 = Field(description="goal tool position [m]")
     q_start: JointVector | None = Field(None, description="start configuration [rad]; default: the arm's")
     dt: Annotated[float, Field(allow_inf_nan=False, ge=0.002, le=0.1)] = Field(

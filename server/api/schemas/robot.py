@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import BaseModel, Field
 
-from server.api.schemas.common import JointVector, Strict
+from server.api.schemas.common import EXAMPLE_Q, JointVector, Strict, examples
 
 
 class RobotResponse(BaseModel):
@@ -23,6 +23,8 @@ class RobotResponse(BaseModel):
 
 
 class FkRequest(Strict):
+    model_config = examples({"q": EXAMPLE_Q})
+
     q: JointVector
 
 
@@ -35,7 +37,8 @@ class FkResponse(BaseModel):
     tool_position: list[float] = Field(description="tool centre point [m], base frame")
     tool_orientation: list[float] = Field(description="tool frame wxyz")
     frames: dict[str, FramePose] = Field(
-        description="base_T_link per frame name (base, then each joint's child)"
+        description="base_T_frame per name: the base, each joint's child link, flange, every link of "
+        "GET /robot (the gripper) and tcp (the tool centre point)"
     )
 
 

@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, Field
 
-from server.api.schemas.common import JointVector, Strict, Vec3
+from server.api.schemas.common import EXAMPLE_GOAL, EXAMPLE_Q, JointVector, Strict, Vec3, examples
 from server.api.schemas.events import EventPublic
 from server.api.schemas.planning import SafetyDistance, TimingSummary
 
@@ -15,6 +15,8 @@ TaskRunState = Literal["running", "holding", "done", "failed", "stopped"]
 
 
 class TaskCreate(Strict):
+    model_config = examples({"goal": EXAMPLE_GOAL, "q_start": EXAMPLE_Q})
+
     goal: Vec3 = Field(description="goal tool position [m]")
     q_start: JointVector | None = Field(
         None,
@@ -68,6 +70,8 @@ class ScenarioPublic(BaseModel):
 
 
 class ReplayRequest(Strict):
+    model_config = examples({"scenario": "paper-sim-1", "rate_hz": 100.0, "loop": False})
+
     scenario: str = Field(
         min_length=1,
         max_length=64,

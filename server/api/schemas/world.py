@@ -8,6 +8,8 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, Field, model_validator
 
 from server.api.schemas.common import (
+    EXAMPLE_BOX,
+    EXAMPLE_PERSON,
     MAX_OBSTACLES,
     Extent,
     Finite,
@@ -16,6 +18,7 @@ from server.api.schemas.common import (
     Speed,
     Strict,
     Vec3,
+    examples,
 )
 
 # --- obstacles ---------------------------------------------------------------------------
@@ -73,6 +76,8 @@ def unique_ids(obstacles: list[ObstacleIn]) -> None:
 class ObstaclesPut(Strict):
     """The whole world: replaces every obstacle."""
 
+    model_config = examples({"obstacles": [EXAMPLE_PERSON, EXAMPLE_BOX]})
+
     obstacles: list[ObstacleIn] = Field(max_length=MAX_OBSTACLES)
 
     @model_validator(mode="after")
@@ -105,6 +110,11 @@ class WorldPublic(BaseModel):
 
 class FeedFrame(Strict):
     """One feed frame: either the full set (``obstacles``) or a delta (``upsert`` / ``remove``)."""
+
+    model_config = examples(
+        {"stamp": 0.0, "obstacles": [EXAMPLE_PERSON, EXAMPLE_BOX]},
+        {"stamp": 0.02, "upsert": [{**EXAMPLE_PERSON, "position": [-0.3, -0.598, 0.7]}], "remove": []},
+    )
 
     stamp: Finite = Field(description="sender's time stamp [s]; must not go backwards on a connection")
     obstacles: list[ObstacleIn] | None = Field(None, max_length=MAX_OBSTACLES)
