@@ -14,7 +14,7 @@ from pathlib import Path
 
 from planner.database import ensure_database
 from planner.scenarios import load_scenario, scenario_names
-from planner.scenarios.runner import run_scenario
+from planner.scenarios.runner import ScenarioRun, execute_scenario, run_series
 
 COLUMNS = (
     "reached_goal",
@@ -34,6 +34,9 @@ COLUMNS = (
     "omrm_ms_median",
 )
 
+
+FIGURE_SCENARIO = "hover-near-path"
+"""The scenario whose runs the markdown report shows as figures (a hand near the path: where the modes differ)."""
 
 TARGET_SCENARIOS = ("hover-near-path", "walk-past")
 """The hovering and passing scenarios issue 8's reconfiguration and time targets are judged on."""
@@ -79,19 +82,42 @@ def table(results: dict[str, dict[str, dict]]) -> str:
     return "\n".join([head, rule, *rows]) + "\n"
 
 
+def _figures(runs: dict[str, ScenarioRun], safety_distance: float, markdown: Path) -> str:
+    """The figure of each run in ``runs`` next to ``markdown``, as markdown image links ("" without matplotlib)."""
+    from benchmarks.plots import PlotUnavailable, plot_run, require_matplotlib
+
+    try:
+        require_matplotlib()
+    except PlotUnavailable:
+        return ""
+    lines = []
+    for mode, scenario_run in runs.items():
+        path = markdown.with_name(f"{markdown.stem}-{FIGURE_SCENARIO}-{mode}.png")
+        plot_run(run_series(scenario_run, safety_distance), f"{FIGURE_SCENARIO} — {mode} mode", path)
+        lines.append(f"![{FIGURE_SCENARIO}, {mode} mode]({path.name})")
+    return "\n" + "\n\n".join(lines) + "\n" if lines else ""
+
+
 def run(quick: bool = False, markdown: str | None = None) -> dict:
     db = ensure_database("ur5e", progress=False)
     names = scenario_names()
     if quick:
         names = [n for n in names if n.startswith("paper-sim")][:2]
     results: dict[str, dict[str, dict]] = {}
+    runs: dict[str, ScenarioRun] = {}
     t0 = time.perf_counter()
     for name in names:
         scenario = load_scenario(name)
-        results[name] = {mode: run_scenario(scenario, db, mode=mode)[0] for mode in ("paper", "adaptive")}
+        results[name] = {}
+        for mode in ("paper", "adaptive"):
+            run = execute_scenario(scenario, db, mode=mode)
+            results[name][mode] = run.summary
+            if name == FIGURE_SCENARIO:
+                runs[mode] = run
     text = table(results)
     if markdown:
-        Path(markdown).write_text(text)
+        figures = _figures(runs, load_scenario(FIGURE_SCENARIO).safety_distance, Path(markdown))
+        Path(markdown).write_text(text + figures)
     totals = {
         mode: {
             "reconfigurations": sum(r[mode]["reconfigurations"] for r in results.values()),

@@ -82,7 +82,7 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
         _list_scenarios()
         return 0
     if args.plot:
-        from cli.plots import PlotUnavailable, require_matplotlib
+        from benchmarks.plots import PlotUnavailable, require_matplotlib
 
         try:
             require_matplotlib()
@@ -121,8 +121,8 @@ def _list_scenarios() -> None:
 
 
 def _plot_scenario(result: dict[str, Any], plot: str) -> None:
-    """One figure per mode of ``scenario run``'s result (see :func:`cli.plots.plot_paths`)."""
-    from cli.plots import plot_paths, plot_run
+    """One figure per mode of ``scenario run``'s result (see :func:`benchmarks.plots.plot_paths`)."""
+    from benchmarks.plots import plot_paths, plot_run
 
     modes = ("paper", "adaptive") if "paper" in result and "adaptive" in result else (result["mode"],)
     for mode, path in plot_paths(plot, modes).items():

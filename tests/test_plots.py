@@ -1,4 +1,4 @@
-"""``hybrid-planner scenario run --plot/--json``: the per-tick series and the figures (cli/plots.py)."""
+"""``hybrid-planner scenario run --plot/--json``: the per-tick series and the figures (benchmarks/plots.py)."""
 
 from __future__ import annotations
 
@@ -98,7 +98,7 @@ def test_plot_without_matplotlib_says_how_to_install(tmp_path, capsys, monkeypat
 
 def test_plot_of_a_series_without_people_or_events(tmp_path):
     """A run with no person and no event still draws (empty columns are left out, not errors)."""
-    from cli.plots import plot_run
+    from benchmarks.plots import plot_run
 
     n = 5
     series = {
@@ -137,3 +137,17 @@ def test_one_mode_writes_the_named_png_and_a_series_beside_the_summary(tmp_path,
     clearance = _values(series["min_clearance_m"])
     assert len(clearance) == data["ticks"] + 1
     assert clearance.min() == pytest.approx(data["min_clearance_m"], abs=1e-12)
+
+
+def test_the_bench_markdown_embeds_a_figure_per_mode(tmp_path, default_db):
+    from benchmarks.scenarios import FIGURE_SCENARIO, _figures
+    from planner.scenarios.runner import execute_scenario
+
+    scenario = load_scenario("paper-sim-1")
+    runs = {mode: execute_scenario(scenario, default_db, mode=mode) for mode in ("paper", "adaptive")}
+    text = _figures(runs, scenario.safety_distance, tmp_path / "RESULTS.md")
+    for mode in ("paper", "adaptive"):
+        name = f"RESULTS-{FIGURE_SCENARIO}-{mode}.png"
+        assert f"]({name})" in text
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert _figures({}, 0.02, tmp_path / "RESULTS.md") == ""

@@ -1,4 +1,5 @@
-"""Figures of a scenario run: ``hybrid-planner scenario run ... --plot FILE.png``.
+"""Figures of a scenario run: ``hybrid-planner scenario run ... --plot FILE.png`` and the one
+``hybrid-planner bench scenarios --markdown`` embeds.
 
 Draws what :func:`planner.scenarios.runner.run_series` returns. matplotlib is an optional
 extra (``pip install 'hybrid-planner[plot]'``); the library never imports it, and only this
