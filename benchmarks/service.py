@@ -18,6 +18,12 @@ it shares no interpreter lock with it, as a sensor and an operator would not.
   own time (``timings_ms.total``) and ``reconfigure_service_cpu_ms`` the service process's CPU
   time per request, to split HTTP overhead from OMRM and from waiting for a core.
 
+- ``first_start_s``: a ``hybrid-planner serve`` process started with nothing cached (fresh temporary
+  ``HYBRID_PLANNER_DATA_DIR`` for the database and ``NUMBA_CACHE_DIR`` for the compiled kernels)
+  until ``GET /health`` answers 200: it builds the database and compiles every kernel;
+  ``second_start_s`` the same with the same folders again (load, nothing compiled). ``details.start_up``
+  keeps each start's phase lines (``start-up: …``, with their times).
+
 On a shared machine the wall times include waiting for a core: ``details`` gives the load
 average, and ``tick_cpu_ms_p99`` the control thread's own CPU time per tick.
 
@@ -31,7 +37,9 @@ import asyncio
 import json
 import math
 import os
+import tempfile
 import time
+import urllib.request
 from typing import Any
 
 import numpy as np
@@ -254,6 +262,49 @@ def _reconfigure(svc: Any, n: int) -> dict[str, Any]:
     return out
 
 
+def _start(env: dict[str, str], timeout: float) -> tuple[float, list[str]]:
+    """Seconds from spawning ``hybrid-planner serve`` until ``GET /health`` answers 200, and its phase lines."""
+    from benchmarks.harness import ServiceProcess
+
+    t0 = time.perf_counter()
+    with ServiceProcess(env, timeout=timeout) as svc:
+        while True:
+            try:
+                with urllib.request.urlopen(f"{svc.url}/health", timeout=5.0) as reply:
+                    if reply.status == 200:
+                        break
+            except OSError:
+                pass
+            if time.perf_counter() - t0 > timeout:
+                raise RuntimeError("GET /health did not answer 200 in time:\n" + "".join(svc.output))
+            time.sleep(0.05)
+        elapsed = time.perf_counter() - t0
+        lines = [ln.strip() for ln in svc.output if "start-up:" in ln or "ready:" in ln]
+    return elapsed, lines
+
+
+def start_times(step_deg: float, timeout: float = 1200.0) -> dict[str, Any]:
+    """A first start with nothing cached and a second one with its caches: ``first_start_s``, ``second_start_s``.
+
+    Both use fresh temporary folders for the database (``HYBRID_PLANNER_DATA_DIR``) and the
+    compiled kernels (``NUMBA_CACHE_DIR``), removed afterwards.
+    """
+    with tempfile.TemporaryDirectory(prefix="hybrid-planner-first-start-") as tmp:
+        env = {
+            "HYBRID_PLANNER_DB_STEP_DEG": f"{step_deg:g}",
+            "HYBRID_PLANNER_DATA_DIR": os.path.join(tmp, "data"),
+            "NUMBA_CACHE_DIR": os.path.join(tmp, "numba"),
+        }
+        load_before = os.getloadavg()[0]
+        first, first_lines = _start(env, timeout)
+        second, second_lines = _start(env, timeout)
+    return {
+        "first_start_s": first,
+        "second_start_s": second,
+        "details": {"load_average_1min_before": load_before, "first": first_lines, "second": second_lines},
+    }
+
+
 # --- the suite ---------------------------------------------------------------------------------------
 
 
@@ -276,6 +327,7 @@ def run(quick: bool = False) -> dict:
         decisions = asyncio.run(_decisions(svc, n_tasks=2 if quick else 6))
         floods = asyncio.run(_feed_rates(svc, rates, duration=1.5 if quick else 3.0))
         reconf = _reconfigure(svc, n=100 if quick else 500)
+    starts = start_times(step_deg)
     stats = decisions["stats"]
     accepted = [f["rate_hz"] for f in floods if f["accepted"]]
     metrics = {
@@ -293,6 +345,8 @@ def run(quick: bool = False) -> dict:
         "reconfigure_service_cpu_ms": reconf["paper"]["service_cpu_ms_per_request"],
         "reconfigure_free_http_ms_p50": reconf["free"]["p50"],
         "reconfigure_free_http_ms_p99": reconf["free"]["p99"],
+        "first_start_s": starts["first_start_s"],
+        "second_start_s": starts["second_start_s"],
     }
     met = {
         "decision_ms_p99": metrics["decision_ms_p99"] is not None
@@ -313,5 +367,6 @@ def run(quick: bool = False) -> dict:
             "task_states": decisions["task_states"],
             "feed_rates": floods,
             "reconfigure": reconf,
+            "start_up": starts["details"],
         },
     }

@@ -111,7 +111,7 @@ def _load_database(settings: Settings, robot: RobotModel) -> ConfigurationDataba
         robot, settings.db_step_deg, settings.db_cell_m, progress=True, warm_up=not settings.warm_up
     )
     path = database.path
-    built = path is None or path.stat().st_mtime >= wall0 - 1.0
+    built = path is None or path.stat().st_mtime >= wall0  # written by this call
     log.info(
         "start-up: database %s %s in %.2f s",
         "built" if built else "found",
@@ -121,21 +121,36 @@ def _load_database(settings: Settings, robot: RobotModel) -> ConfigurationDataba
     return database
 
 
-def _load_kernels(database: ConfigurationDatabase) -> None:
-    """Load (or, the first time, compile) the database's and OMRM's compiled kernels, with their time."""
+def cached_kernels() -> int:
+    """How many compiled functions numba has in its on-disk cache (index files in :func:`kernel_cache_dir`)."""
     where = kernel_cache_dir()
-    cached = sum(1 for _ in where.rglob("*.nbi")) if where.is_dir() else 0
-    if cached:
-        log.info("start-up: compiled kernels: loading from the cache in %s (%d entries)…", where, cached)
-    else:
-        log.info("start-up: compiled kernels: compiling, none cached in %s (a few minutes, once)…", where)
+    return sum(1 for _ in where.rglob("*.nbi")) if where.is_dir() else 0
+
+
+def _load_kernels(database: ConfigurationDatabase) -> None:
+    """Load the database's and OMRM's compiled kernels from numba's cache, compiling those it lacks; timed."""
+    before = cached_kernels()
+    log.info(
+        "start-up: compiled kernels: loading, %d cached in %s (any missing are compiled now: minutes, once)…",
+        before,
+        kernel_cache_dir(),
+    )
     t0 = time.perf_counter()
     database.warm_up()
     warm_up_omrm(database)
+    compiled = cached_kernels() - before
+    how = f"{compiled} compiled and cached" if compiled else "all loaded from the cache"
+    log.info("start-up: compiled kernels ready in %.2f s (%s)", time.perf_counter() - t0, how)
+
+
+def _warm_up(planner: HybridPlanner) -> None:
+    """Run the planner's warm-up (it loads, or compiles, the kernels of A* and a control tick); timed."""
+    log.info("start-up: planner warm-up (A*, eq. 5 step, motion checks, OMRM)…")
+    before = cached_kernels()
+    took = planner.warm_up()
+    compiled = cached_kernels() - before
     log.info(
-        "start-up: compiled kernels %s in %.2f s",
-        "loaded" if cached else "compiled",
-        time.perf_counter() - t0,
+        "start-up: planner warm-up took %.2f s%s", took, f" ({compiled} kernels compiled)" if compiled else ""
     )
 
 
@@ -204,8 +219,7 @@ def _build(
     planner = HybridPlanner(robot, database, grid_from(settings))
     if settings.warm_up:
         _load_kernels(database)
-        log.info("start-up: planner warm-up (A*, eq. 5 step, motion checks, OMRM)…")
-        log.info("start-up: planner warm-up took %.2f s", planner.warm_up())
+        _warm_up(planner)
     world = World()
     state = RobotState(robot)
     operator = OperatorInputs(settings.safety_distance_m)
@@ -295,3 +309,13 @@ def open_runtime(
         rt.control.stop()
         for p in (rt.planning_pool, rt.batch_pool):
             p.shutdown(wait=False, cancel_futures=True)  # a plan in progress ends on its own
+
+
+def warm_caches(settings: Settings | None = None) -> None:
+    """Start the runtime without a viewer and stop it again, so that the next start only loads.
+
+    The database is built when it is missing and every compiled kernel the service reaches is
+    written to numba's on-disk cache (``docker/Dockerfile`` runs this at image build time).
+    """
+    with open_runtime(settings if settings is not None else Settings(viewer_port=0), start_viewer=False):
+        pass
