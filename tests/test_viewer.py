@@ -7,6 +7,7 @@ import shutil
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -199,6 +200,17 @@ def test_the_app_starts_and_stops_the_viewer_with_its_lifespan():
 # --- the browser --------------------------------------------------------------------------
 
 
+def _launch(playwright: Any, profile: str, width: int, height: int) -> Any:
+    """Headless Chromium (/usr/bin/chromium) with a fresh ``profile`` folder and a ``width`` × ``height`` [px] viewport."""
+    return playwright.chromium.launch_persistent_context(
+        profile,
+        executable_path=CHROMIUM,
+        headless=True,
+        args=CHROMIUM_FLAGS,
+        viewport={"width": width, "height": height},
+    )
+
+
 def _colourful(png: bytes) -> dict[str, int]:
     from io import BytesIO
 
@@ -227,13 +239,7 @@ def test_landing_page_and_viewer_render_in_headless_chromium():
             [[0.4, -0.3, 0.3], [0.45, 0.0, 0.35]], start=[0.4, -0.3, 0.3], goal=[0.45, 0.0, 0.35]
         )
         with sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
-            ctx = p.chromium.launch_persistent_context(
-                profile,
-                executable_path=CHROMIUM,
-                headless=True,
-                args=CHROMIUM_FLAGS,
-                viewport={"width": 900, "height": 600},
-            )
+            ctx = _launch(p, profile, 900, 600)
             try:
                 page = ctx.new_page()
                 page.goto(f"{srv.url}/")
@@ -350,13 +356,7 @@ def test_the_arm_fills_the_view_at_1280x800_and_the_panel_covers_none_of_it():
         rt = app.state.runtime
         rt.world.replace((person(), make_obstacle("box", "box", [0.45, 0.25, 0.4], size=[0.3, 0.1, 0.1])))
         with sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
-            ctx = p.chromium.launch_persistent_context(
-                profile,
-                executable_path=CHROMIUM,
-                headless=True,
-                args=CHROMIUM_FLAGS,
-                viewport={"width": 1280, "height": 800},
-            )
+            ctx = _launch(p, profile, 1280, 800)
             try:
                 # The landing page at another host name: the iframe follows the page's host.
                 page = ctx.new_page()
