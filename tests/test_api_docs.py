@@ -31,7 +31,7 @@ from test_viewer import CHROMIUM, CHROMIUM_FLAGS
 
 from benchmarks.harness import ServerThread
 from planner import load_robot
-from server.api.schemas import ErrorBody
+from server.api.schemas import ErrorBody, FeedError
 
 TOKEN = "docs-test-token-0123456789"
 GOAL = [0.45, 0.25, 0.25]
@@ -181,6 +181,26 @@ def test_the_errors_a_route_gives_are_documented_with_one_body_shape(http: httpx
     _assert_error(huge, doc, "POST", "/plan")
     missing = http.get("/nope")
     assert missing.status_code == 404 and "/docs" in missing.json()["detail"]
+
+
+def test_try_it_out_from_the_docs_page_is_allowed(srv: ServerThread, http: httpx.Client):
+    """Swagger UI's requests come from the service's own origin: the Origin check lets them through."""
+    r = http.post("/fk", json={"q": PAPER_START_Q}, headers={"Origin": srv.url, "Referer": f"{srv.url}/docs"})
+    assert r.status_code == 200, r.text
+
+
+def test_a_rejected_feed_frame_has_the_same_error_body(srv: ServerThread):
+    async def run() -> list[dict[str, Any]]:
+        async with websockets.connect(f"{srv.ws_url}/ws/obstacles", open_timeout=5) as ws:
+            answers = []
+            for frame in ('{"stamp": 1.0, "obstacles": [{"id": "x", "kind": "ball"}]}', "not json"):
+                await ws.send(frame)
+                answers.append(json.loads(await asyncio.wait_for(ws.recv(), 5)))
+            return answers
+
+    for answer in asyncio.run(run()):
+        error = FeedError.model_validate(answer)
+        assert isinstance(answer["detail"], str) and error.error in {"ValidationError", "MalformedJSON"}
 
 
 # --- WebSockets -----------------------------------------------------------------------------------

@@ -11,6 +11,7 @@ from server.api.schemas.common import (
     EXAMPLE_BOX,
     EXAMPLE_PERSON,
     MAX_OBSTACLES,
+    ErrorBody,
     Extent,
     Finite,
     ObstacleId,
@@ -146,7 +147,7 @@ class FeedAck(BaseModel):
     )
 
 
-class FeedError(BaseModel):
-    error: str
-    detail: str | list
-    stamp: float | None = None
+class FeedError(ErrorBody):
+    """The answer to a rejected feed frame: the one error body, with the frame's stamp when it had one."""
+
+    stamp: float | None = Field(None, description="the rejected frame's stamp; null: none could be read")
