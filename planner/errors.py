@@ -40,7 +40,14 @@ class UnreachableTarget(PlannerError):
 
 
 class NoCollisionFreeCandidate(PlannerError):
-    """OMRM found candidates, but none of them is free of collision."""
+    """OMRM found candidates, but none of them is free of collision (or a bound ended the search).
+
+    ``counts``: what the search examined (``OMRMResult.counts``), or an empty dict.
+    """
+
+    def __init__(self, message: str, counts: dict[str, object] | None = None):
+        super().__init__(message)
+        self.counts = dict(counts or {})
 
 
 class StartInCollision(PlannerError):

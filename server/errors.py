@@ -110,8 +110,12 @@ def status_for(exc: Exception) -> int:
 
 
 def error_body(exc: BaseException) -> dict[str, Any]:
-    """The JSON error body of a planner or service exception (also sent on the WebSockets)."""
-    return {"error": type(exc).__name__, "detail": str(exc)}
+    """The JSON error body of a planner or service exception (also sent on the WebSockets).
+
+    An exception with ``counts`` (:class:`planner.NoCollisionFreeCandidate`) adds them as ``search``.
+    """
+    counts = getattr(exc, "counts", None)
+    return {"error": type(exc).__name__, "detail": str(exc), **({"search": counts} if counts else {})}
 
 
 def validation_errors(errors: Any) -> list[dict[str, Any]]:

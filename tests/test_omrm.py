@@ -501,3 +501,67 @@ def test_free_candidates_are_the_free_ones_in_ranking_order(db, checker, q_start
     )
     with pytest.raises(InvalidInput, match="limit"):
         O.free_candidates(db, q_start, X0, [], limit=0)
+
+
+def _person_scene(db, q_start, seed):
+    """A target near X0 and a standing person (a vertical cylinder, r 0.12-0.22 m) near the
+    target's natural configuration family, the start kept 3 cm clear. Seeded."""
+    checker = C.FclChecker(db.robot)
+    rng = np.random.default_rng(seed)
+    target = X0 + rng.uniform(-0.2, 0.2, 3)
+    naive, _ = O.refine_configuration(db.robot, q_start, target, iters=20)
+    S = K.capsule_segments(db.robot, naive)[0]
+    for _ in range(30):
+        k = rng.integers(1, 8)
+        p = S[k, 0] + rng.uniform() * (S[k, 1] - S[k, 0])
+        r = rng.uniform(0.12, 0.22)
+        xy = p[:2] + rng.normal(size=2) * 0.1
+        person = make_obstacle("person", "cylinder", [xy[0], xy[1], 0.9], [1, 0, 0, 0], radius=r, length=1.8)
+        if checker.is_free(q_start, [person], 0.03):
+            return target, [person]
+    raise AssertionError(f"seed {seed}: no person position keeps the start free")
+
+
+def test_complete_search_answers_where_the_latency_bounds_gave_up(db, checker, q_start):
+    """The first 16 free candidates' transitions collide, a later one's does not: the default
+    options stop at max_transitions ("budget"), the complete search answers, and its answer is
+    free by an independent FCL check at the end and along the motion."""
+    target, obstacles = _person_scene(db, q_start, 253)
+    old = O.reconfigure(db, q_start, target, obstacles, None, checker)
+    assert not old.ok and old.failure == "budget" and "max_transitions" in str(old.reason)
+    assert old.transitions_checked == 16 and old.transitions_free == 0
+    assert old.free_at_end >= old.transitions_checked
+    res = O.reconfigure(db, q_start, target, obstacles, O.OMRMOptions().complete(), checker)
+    assert res.ok and res.failure is None and res.q is not None and res.rank is not None
+    assert res.transitions_free == 1 and res.transitions_checked == res.transitions_skipped + 1 > 16
+    assert checker.is_free(res.q, obstacles, 0.02)
+    _assert_transition_free(checker, db.robot, q_start, res, obstacles)
+    for stops in (O.OMRMOptions().complete(1e-6), O.OMRMOptions(hard_budget_ms=1e-6)):
+        cut = O.reconfigure(db, q_start, target, obstacles, stops, checker)
+        assert not cut.ok and cut.failure == "budget" and "hard budget" in str(cut.reason)
+    with pytest.raises(InvalidInput, match="hard_budget_ms"):
+        O.OMRMOptions(hard_budget_ms=0.0)
+
+
+def test_complete_search_says_none_free_only_with_every_candidate_shown_colliding(db, checker, q_start):
+    """none_free from the complete search: every candidate free at its end has a colliding
+    transition (or none is free at all), and the exception carries the counters."""
+    from planner.errors import NoCollisionFreeCandidate
+
+    target, obstacles = _person_scene(db, q_start, 43)
+    res = O.reconfigure(db, q_start, target, obstacles, O.OMRMOptions().complete(), checker)
+    assert not res.ok and res.failure == "none_free" and res.checked == res.candidates
+    assert res.free_at_end == res.transitions_checked == res.transitions_skipped > 16
+    assert res.transitions_free == 0 and not res.fallback_tried
+    with pytest.raises(NoCollisionFreeCandidate) as info:
+        res.raise_for_failure()
+    assert info.value.counts == res.counts() and info.value.counts["failure"] == "none_free"
+
+    target = X0 + np.array([0.0, -0.25, 0.0])
+    blob = make_obstacle("blob", "sphere", target, radius=0.12)
+    res = O.reconfigure(db, q_start, target, [blob], O.OMRMOptions().complete(), checker)
+    assert not res.ok and res.failure == "none_free"
+    assert res.counts() == {
+        "failure": "none_free", "candidates": res.candidates, "checked": res.candidates, "free_at_end": 0,
+        "transitions_checked": 0, "transitions_free": 0, "fallback_tried": False,
+    }  # fmt: skip

@@ -98,11 +98,20 @@ from planner.refine import refine_configuration
 from .candidates import FreeCandidates, free_candidates
 from .common import default_checker
 from .literal import reconfigure_literal
-from .options import FAILURES, PRECISION_M, STAGES, CandidateSource, OMRMOptions, OMRMResult
+from .options import (
+    COMPLETE_BUDGET_MS,
+    FAILURES,
+    PRECISION_M,
+    STAGES,
+    CandidateSource,
+    OMRMOptions,
+    OMRMResult,
+)
 from .search import reconfigure
 from .warmup import KERNELS, warm_up
 
 __all__ = [
+    "COMPLETE_BUDGET_MS",
     "FAILURES",
     "KERNELS",
     "PRECISION_M",

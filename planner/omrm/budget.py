@@ -4,11 +4,13 @@ A query with no answer must leave the caller's fallback planner its time, so the
 after ``max_transitions`` collision-free candidates whose transition collides, once the
 transition walks have spent ``transition_budget`` samples (layer (a) samples, an FCL-decided
 sample counting ``planner.collision.FCL_SAMPLE_COST``), or once ``screen_budget`` ranked
-candidates have been screened (see :class:`planner.omrm.OMRMOptions`).
+candidates have been screened (see :class:`planner.omrm.OMRMOptions`). ``hard_budget_ms`` is
+the wall-time bound of a complete search (:meth:`planner.omrm.OMRMOptions.complete`).
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 from .options import OMRMOptions
@@ -31,6 +33,7 @@ class SearchBudget:
         screen_candidates: ranked candidates the screen may look at (None: all of them).
         skipped: collision-free candidates skipped so far because their transition collides.
         spent: transition walk samples spent so far.
+        hard_ms: the wall-time bound [ms] (None: none); deadline: its end (``time.perf_counter``).
     """
 
     max_transitions: int | None
@@ -38,11 +41,26 @@ class SearchBudget:
     screen_candidates: int | None
     skipped: int = 0
     spent: int = 0
+    hard_ms: float | None = None
+    deadline: float = float("inf")
 
     @classmethod
-    def from_options(cls, options: OMRMOptions) -> SearchBudget:
-        """The bounds of ``options``, nothing spent."""
-        return cls(options.max_transitions, options.transition_budget or 0, options.screen_budget)
+    def from_options(cls, options: OMRMOptions, t0: float | None = None) -> SearchBudget:
+        """The bounds of ``options``, nothing spent; the wall-time bound counts from ``t0`` (default: now)."""
+        ms = options.hard_budget_ms
+        start = time.perf_counter() if t0 is None else t0
+        deadline = float("inf") if ms is None else start + float(ms) / 1e3
+        return cls(
+            options.max_transitions, options.transition_budget or 0, options.screen_budget, 0, 0, ms, deadline
+        )
+
+    def check_time(self) -> None:
+        """Raise :class:`BudgetSpent` once the hard wall-time bound is used up."""
+        if time.perf_counter() >= self.deadline:
+            raise BudgetSpent(
+                f"the hard budget ({self.hard_ms:g} ms) ran out before every collision-free candidate's "
+                "transition was checked; use the fallback planner"
+            )
 
     def walk_allowance(self) -> int:
         """Samples the next transition walk may spend: >= 1, or 0 for no limit."""

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -21,6 +21,7 @@ UNREACHABLE = "unreachable"  # the database has no candidate for the target
 NONE_FREE = "none_free"  # every candidate collides, lies outside the cone or needs a colliding transition
 BUDGET = "budget"  # a latency bound (max_transitions, transition_budget, screen_budget) ended the search
 FAILURES = (UNREACHABLE, NONE_FREE, BUDGET)
+COMPLETE_BUDGET_MS = 250.0  # [ms] the default hard bound of OMRMOptions.complete()
 
 
 class CandidateSource(Protocol):
@@ -73,6 +74,8 @@ class OMRMOptions:
             refinement motion after it both checked); the answer then carries ``via``.
         require_refined: skip candidates that cannot be refined below 1 mm (with a free
             end and transition) instead of ever returning one unrefined.
+        hard_budget_ms: wall time [ms] after which the search ends with ``failure="budget"``
+            (checked before each collision-free candidate is considered); None: no limit.
         fcl_all_pairs: ask FCL about every capsule-obstacle pair of every candidate layer
             (a) does not prove colliding, not only the pairs it left open. Same answers
             (FCL's GJK distance is never below the true one, and a proved pair has
@@ -98,6 +101,22 @@ class OMRMOptions:
     fcl_all_pairs: bool = False
     via_unrefined: bool = True
     require_refined: bool = False
+    hard_budget_ms: float | None = None
+
+    def complete(self, hard_budget_ms: float = COMPLETE_BUDGET_MS) -> OMRMOptions:
+        """These options without the soft latency bounds, within one hard wall-time bound.
+
+        ``max_transitions``, ``transition_budget`` and ``screen_budget`` are lifted, so the
+        search ends "none free" only after every candidate is shown colliding at its end or
+        in its transition; ``hard_budget_ms`` [ms] > 0 still ends it (``failure="budget"``).
+        """
+        return replace(
+            self,
+            max_transitions=None,
+            transition_budget=None,
+            screen_budget=None,
+            hard_budget_ms=hard_budget_ms,
+        )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "safety_distance", check_safety(self.safety_distance))
@@ -119,6 +138,12 @@ class OMRMOptions:
             if not math.isfinite(v) or v <= 0.0:
                 raise InvalidInput(f"{name} must be a finite number > 0, got {getattr(self, name)!r}")
         _positive_int_or_none("max_transitions", self.max_transitions, 0)
+        if self.hard_budget_ms is not None:
+            ms = float(self.hard_budget_ms)
+            if not math.isfinite(ms) or ms <= 0.0:
+                raise InvalidInput(
+                    f"hard_budget_ms must be None or a finite number > 0 [ms], got {self.hard_budget_ms!r}"
+                )
         _positive_int_or_none("transition_budget", self.transition_budget, 1)
         _positive_int_or_none("screen_budget", self.screen_budget, 1)
         if not isinstance(self.coarse_samples, int | np.integer) or self.coarse_samples < 1:
@@ -158,6 +183,10 @@ class OMRMResult:
         via: (6,) [rad] a configuration the motion passes through: the transition is
             current -> ``via`` -> ``q``, each straight joint motion checked (the straight
             motion current -> ``q`` collides). None: straight to ``q``.
+        free_at_end: ranked candidates found free at their end (screen and FCL).
+        transitions_checked: free candidates whose transition got a verdict (free or colliding).
+        transitions_free: of those, the ones whose transition is free.
+        fallback_tried: the fallback planner was asked after this search (set by its caller).
         failure: None when ``ok``; otherwise one of :data:`FAILURES`: ``"unreachable"`` (the
             database has no candidate for the target), ``"none_free"`` (every candidate
             collides, none lies in the orientation cone, or none has a free transition) or
@@ -181,6 +210,22 @@ class OMRMResult:
     transition_samples: int = 0
     via: np.ndarray | None = None
     failure: str | None = None
+    free_at_end: int = 0
+    transitions_checked: int = 0
+    transitions_free: int = 0
+    fallback_tried: bool = False
+
+    def counts(self) -> dict[str, object]:
+        """What the search examined: the failure kind and its counters (the 409 body's ``search``)."""
+        return {
+            "failure": self.failure,
+            "candidates": self.candidates,
+            "checked": self.checked,
+            "free_at_end": self.free_at_end,
+            "transitions_checked": self.transitions_checked,
+            "transitions_free": self.transitions_free,
+            "fallback_tried": self.fallback_tried,
+        }
 
     def raise_for_failure(self) -> None:
         """Do nothing when ``ok``; otherwise raise the planner error of :attr:`failure`.
@@ -188,12 +233,12 @@ class OMRMResult:
         Raises:
             UnreachableTarget: ``failure == "unreachable"``.
             NoCollisionFreeCandidate: any other failure (no free candidate, or a bound ended
-                the search).
+                the search), carrying :meth:`counts`.
         """
         if self.failure is None:
             return
         if self.failure == UNREACHABLE:
             raise UnreachableTarget(f"position {self.target.tolist()} m: {self.reason}")
         raise NoCollisionFreeCandidate(
-            f"{self.reason} ({self.checked} of {self.candidates} candidates examined)"
+            f"{self.reason} ({self.checked} of {self.candidates} candidates examined)", self.counts()
         )

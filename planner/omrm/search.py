@@ -117,10 +117,12 @@ class _Search:
         if opts.verify_start:
             _verify_start(self.checker, self.q_cur, self.ob, self.d_s)
         self.timings = _timings()
-        self.budget = SearchBudget.from_options(opts)
+        self.budget = SearchBudget.from_options(opts, self.t0)
         self.candidates = 0  # C
         self.checked = 0  # ranked candidates screened
         self.unrefinable = 0  # free candidates skipped by require_refined
+        self.free_end = 0  # ranked candidates found free at their end
+        self.trans_free = 0  # free candidates whose transition was found free
         self.last_resort: _Candidate | None = None
         self.after_last_resort = 0
         self.first = True  # no candidate has been considered yet
@@ -140,6 +142,8 @@ class _Search:
             while (i := self._screen()) >= 0:
                 if not self._exact_free():
                     continue
+                self.free_end += 1
+                self.budget.check_time()
                 screen = self.screen
                 assert screen is not None
                 cand = _Candidate(screen.q.copy(), float(self.cands.error[i]), screen.rank)
@@ -221,6 +225,7 @@ class _Search:
                 status = self._walk(q_ref, cand.q) if raw_status == FREE else raw_status
                 via = cand.q
             ok = status == FREE
+            self.trans_free += ok
         if not ok:
             return None, raw_status
         if via is not None:
@@ -234,6 +239,7 @@ class _Search:
             status = raw_status if raw_status != NOT_WALKED else self._walk(cand.q)
         if status != FREE:
             return self._skip()
+        self.trans_free += self.opts.transition_check
         if not self.opts.refine:
             return self._finish(cand.q, cand.error, cand.rank, False)
         self.last_resort = cand
@@ -363,6 +369,9 @@ class _Search:
             "fcl_checks": self.checker.queries - self.fcl_before,
             "transitions_skipped": self.budget.skipped,
             "transition_samples": self.budget.spent,
+            "free_at_end": self.free_end,
+            "transitions_checked": self.budget.skipped + self.trans_free,
+            "transitions_free": self.trans_free,
         }
 
     def _finish(

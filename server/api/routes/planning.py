@@ -97,7 +97,11 @@ def _path(body: PathRequest, planner: HybridPlanner, world: World) -> Response:
 async def reconfigure(body: ReconfigureRequest, rt: RuntimeDep) -> Response:
     """OMRM: the free database configuration reaching ``position`` nearest to ``q`` (RMSE ranking).
 
-    422 when no stored configuration reaches the position; 409 with the reason when none is free.
+    A complete search (``OMRMOptions.complete``): no soft latency bound, one hard wall-time
+    bound (``planner.omrm.COMPLETE_BUDGET_MS``). 422 when no stored configuration reaches the
+    position; 409 with the reason and the search's counters (``search``: ``failure`` is
+    ``none_free`` when every candidate is shown colliding at its end or in its transition,
+    ``budget`` when the hard bound ended the search first).
     """
     return await offload(rt.planning_pool, partial(_reconfigure, body, rt.planner, rt.world))
 
@@ -109,7 +113,7 @@ def _reconfigure(body: ReconfigureRequest, planner: HybridPlanner, world: World)
         planner.options.with_request(safety_distance=body.safety_distance).omrm,
         refine=body.refine,
         transition_check=body.transition_check,
-    )
+    ).complete()
     res = planner.reconfigure(q, np.array(body.position), obstacles, options)
     res.raise_for_failure()
     assert res.q is not None
