@@ -17,6 +17,7 @@ from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse, HTMLResponse
 
+from server.api.schemas import ERROR_TEXT
 from server.deps import SettingsDep
 
 
@@ -70,16 +71,29 @@ def redoc(request: Request) -> HTMLResponse:
 
 
 FASTAPI_422 = "#/components/schemas/HTTPValidationError"  # FastAPI's own 422, on any route with parameters
+ERROR_BODY = "#/components/schemas/ErrorBody"
+
+
+def _can_fail(parameter: dict[str, Any]) -> bool:
+    """A parameter that validation may refuse: anything but a plain string in the path (always there)."""
+    schema = parameter.get("schema", {})
+    plain = schema.get("type") == "string" and schema.keys() <= {"type", "title"}
+    return not (plain and parameter.get("in") == "path")
 
 
 def _only_possible_errors(doc: dict[str, Any], *, token: bool) -> None:
-    """Drop the responses a route cannot give: FastAPI's 422 of a route whose parameters cannot
-    fail (the routes' own 422 says ``ErrorBody``), and 401 when the service has no token."""
+    """Keep only the responses a route can give: FastAPI's own 422 (added to any route with
+    parameters) goes where no parameter can fail and becomes ``ErrorBody`` where one can; 401
+    goes when the service has no token."""
+    ours = {"description": ERROR_TEXT[422], "content": {"application/json": {"schema": {"$ref": ERROR_BODY}}}}
     for operations in doc.get("paths", {}).values():
         for operation in operations.values():
             responses = operation.get("responses", {})
             if FASTAPI_422 in str(responses.get("422")):
-                del responses["422"]
+                if any(_can_fail(p) for p in operation.get("parameters", [])):
+                    responses["422"] = ours
+                else:
+                    del responses["422"]
             if not token:
                 responses.pop("401", None)
     schemas = doc.get("components", {}).get("schemas", {})
