@@ -12,6 +12,9 @@ space from theta_{k-1} to any of a few goal configurations reaching x_k.
   first (:func:`planner.omrm.free_candidates`); validity is the collision model with the
   safety distance; every segment of the simplified path is verified with
   :func:`planner.collision.motion_free`.
+- :func:`reconfigure_or_plan` is OMRM with this planner behind it: when a latency bound ends
+  OMRM's search before it decided every free candidate (``failure="budget"``), the fallback
+  plans to the nearest free candidates, and its path's end is the answer.
 
 Failures are results, never exceptions: ``FallbackResult(ok=False, reason=...)``.
 Units: [rad], [m]; joint bounds are the robot's limits (+-2 pi for UR arms).
@@ -22,7 +25,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -38,7 +41,8 @@ from planner.collision import (
 )
 from planner.errors import InvalidInput
 from planner.obstacles import Obstacle
-from planner.omrm import free_candidates
+from planner.omrm import OMRMOptions, OMRMResult, free_candidates, reconfigure
+from planner.omrm.options import BUDGET
 
 Validity = Callable[[np.ndarray], bool]
 MotionCheck = Callable[[np.ndarray, np.ndarray], bool]
@@ -304,3 +308,59 @@ def plan_to_target(
         seed=seed,
     )
     return FallbackResult(res.ok, res.path, res.reason, _ms_since(t0), res.goal)
+
+
+@dataclass(frozen=True, eq=False)
+class Reconfiguration:
+    """OMRM's answer, or the fallback's path when a latency bound ended OMRM's search.
+
+    Attributes:
+        omrm: OMRM's result (``fallback_tried`` set, and the fallback's reason added to
+            ``reason`` when it failed too).
+        path: (M, 6) [rad] the fallback's verified joint path from the current configuration
+            (M >= 2) when it answered, else None.
+        fallback: the fallback's result when it ran, else None.
+    """
+
+    omrm: OMRMResult
+    path: np.ndarray | None = None
+    fallback: FallbackResult | None = None
+
+    @property
+    def q(self) -> np.ndarray | None:
+        """(6,) [rad] the answer: the path's end, OMRM's configuration, or None."""
+        return self.path[-1] if self.path is not None else self.omrm.q
+
+
+def reconfigure_or_plan(
+    db,  # type: ignore[no-untyped-def]
+    q_current: object,
+    target: object,
+    obstacles: ObstacleSet | Iterable[Obstacle] | None,
+    options: OMRMOptions,
+    *,
+    time_limit_s: float = 0.25,
+    checker: FclChecker | None = None,
+    seed: int | None = None,
+) -> Reconfiguration:
+    """:func:`planner.omrm.reconfigure`, then :func:`plan_to_target` when a bound ended it.
+
+    Only ``failure == "budget"`` runs the fallback (with ``options.safety_distance`` and
+    ``options.max_step_m``, in ``time_limit_s`` [s]); an answer, "unreachable" and "none free"
+    (every candidate shown colliding) are returned as they are.
+
+    Raises:
+        InvalidInput, InvalidObstacle, StartInCollision: as :func:`planner.omrm.reconfigure`.
+    """
+    ob = ObstacleSet.from_obstacles(obstacles)
+    res = reconfigure(db, q_current, target, ob, options, checker)
+    if res.failure != BUDGET:
+        return Reconfiguration(res)
+    found = plan_to_target(
+        db, q_current, target, ob, safety=options.safety_distance, time_limit_s=time_limit_s,
+        max_step_m=options.max_step_m, checker=checker, seed=seed,
+    )  # fmt: skip
+    if found.ok:
+        return Reconfiguration(replace(res, fallback_tried=True), found.path, found)
+    tried = replace(res, fallback_tried=True, reason=f"{res.reason}; fallback: {found.reason}")
+    return Reconfiguration(tried, None, found)

@@ -126,3 +126,28 @@ def test_bad_inputs(db, swing):
         FB.plan_to_target(db, q0, [0.4, 0.1, 0.3], ob, safety=-1.0)
     with pytest.raises(InvalidInput, match="target must be finite"):
         FB.plan_to_target(db, q0, [np.nan, 0.1, 0.3], ob)
+
+
+def test_reconfigure_or_plan_hands_a_budget_stop_to_the_fallback(db, checker, swing):
+    """A bound that ends OMRM's search before it decided a free candidate is no "none free":
+    the fallback plans to the nearest free candidates and its verified path's end answers."""
+    from planner import omrm as O
+
+    q0, q1, ob = swing
+    target = K.tool_position(db.robot, q1)[0]
+    cut = O.OMRMOptions(safety_distance=SAFETY, hard_budget_ms=1e-6)
+    out = FB.reconfigure_or_plan(db, q0, target, ob, cut, time_limit_s=5.0, checker=checker, seed=2)
+    assert out.omrm.failure == "budget" and out.omrm.fallback_tried and out.omrm.counts()["fallback_tried"]
+    assert out.fallback is not None and out.fallback.ok and out.path is not None and out.q is not None
+    np.testing.assert_array_equal(out.q, out.path[-1])
+    assert np.linalg.norm(K.tool_position(db.robot, out.q)[0] - target) <= db.tolerance + 1e-9
+    _path_is_free(db, checker, out.path, ob)
+
+    full = FB.reconfigure_or_plan(db, q0, target, ob, cut.complete(), checker=checker)
+    assert full.omrm.ok and full.fallback is None and full.path is None
+    np.testing.assert_array_equal(full.q, full.omrm.q)
+    blob = C.ObstacleSet.from_obstacles([make_obstacle("blob", "sphere", target, radius=0.1)])
+    none = FB.reconfigure_or_plan(db, q0, target, blob, cut.complete(), checker=checker)
+    assert none.omrm.failure == "none_free" and none.fallback is None and none.q is None
+    failed = FB.reconfigure_or_plan(db, q0, target, ob, cut, time_limit_s=1e-4, checker=checker)
+    assert failed.omrm.fallback_tried and failed.q is None and "fallback:" in str(failed.omrm.reason)
