@@ -38,18 +38,22 @@ same ones.
 
 Metrics (every method on the same queries, timed back to back per query):
 
-- OMRM with its default options (d_s = 0.02 m, refinement and transition check on), each
-  query repeated ``repeats`` times: ``time_ms_median``, ``time_ms_p99`` over all runs of all
-  queries, answered or not, ``time_ms_p99_answered``, stage medians,
-  ``time_ms_median_excl_lookup``;
+- OMRM with its default options (d_s = 0.02 m, refinement and transition check on), timed
+  as in the control loop: ``time_ms_median``, ``time_ms_p99`` over an interleaved run
+  (``repeats`` rounds, each query once per round, the rounds in a seeded shuffled order,
+  other work between calls: database queries for other targets and an FK batch, so that
+  caches are as cold as between two control ticks); ``warm_time_ms_median``,
+  ``warm_time_ms_p99``: each query repeated ``repeats`` times back to back (warm caches),
+  over all runs of all queries, answered or not, and from those runs
+  ``time_ms_p99_answered``, stage medians, ``time_ms_median_excl_lookup``;
 - precision: ``position_error_m_max`` over every answer, ``position_error_m_max_refined``
   over the refined ones, ``last_resort`` (answers returned unrefined because no candidate
   tried could be refined below 1 mm with a free end and transition: count, share, names),
   ``via_unrefined`` (answers whose transition passes through the unrefined candidate because
   the straight motion to the refined one collides: names);
 - the literal paper-style OMRM (:func:`planner.omrm.reconfigure_literal`: full argsort, FCL
-  on each ranked candidate in order, no refinement or transition check): ``speedup_vs_literal``
-  = literal median / OMRM median, and ``same_answers``: OMRM with refinement and the
+  on each ranked candidate in order, no refinement or transition check, timed back to back): ``speedup_vs_literal``
+  = literal median / OMRM warm median, and ``same_answers``: OMRM with refinement and the
   transition check off (the same answers as the literal algorithm, checked per query) with
   its own speedup; ``speedup_by_literal_rank`` splits the per-query speedups at literal rank 16;
 - ``require_refined``: the same queries with ``require_refined=True``;
@@ -326,6 +330,28 @@ def _timed(fn, reps: int) -> tuple[Any, list[float]]:  # type: ignore[no-untyped
     return res, times
 
 
+def _other_work(db, robot, rng: np.random.Generator, targets: np.ndarray) -> None:  # type: ignore[no-untyped-def]
+    """What a control tick does besides OMRM: database queries for other targets, an FK batch."""
+    for x in targets[rng.choice(len(targets), 3)] + rng.uniform(-0.05, 0.05, (3, 3)):
+        db.query(x)
+    C.forward(robot, rng.uniform(-np.pi, np.pi, (512, robot.n_joints)))
+
+
+def interleaved_times(
+    db, qs: list[Query], packed: list, checker: C.FclChecker, rounds: int, seed: int = 0
+) -> list[float]:  # type: ignore[no-untyped-def]
+    """OMRM's total time [ms] per call, each query once per round in a shuffled order, other work between calls."""
+    rng = np.random.default_rng(seed)
+    targets = np.array([q.target for q in qs], dtype=float)
+    times: list[float] = []
+    for _ in range(rounds):
+        for i in rng.permutation(len(qs)):
+            _other_work(db, db.robot, rng, targets)
+            res = O.reconfigure(db, qs[i].q_current, qs[i].target, packed[i], checker=checker)
+            times.append(res.timings_ms["total"])
+    return times
+
+
 def run(quick: bool = False) -> dict:
     """Run the suite; ``quick`` repeats each query fewer times."""
     from planner import database
@@ -398,6 +424,8 @@ def run(quick: bool = False) -> dict:
             }
         )
 
+    cold = interleaved_times(db, qs, packed, checker, reps)
+
     # The same queries with require_refined: every answer refined below 1 mm (or no answer).
     strict_times: list[float] = []
     strict_results = []
@@ -447,8 +475,10 @@ def run(quick: bool = False) -> dict:
         "static_queries": len(SCENARIOS),
         "person_queries": len(PERSON_QUERIES),
         "scenarios_valid": valid,
-        "time_ms_median": omrm_median,
-        "time_ms_p99": _p99(times),
+        "time_ms_median": _median(cold),
+        "time_ms_p99": _p99(cold),
+        "warm_time_ms_median": omrm_median,
+        "warm_time_ms_p99": _p99(times),
         "time_ms_p99_answered": _p99(answered_times),
         "time_ms_max": float(max(times)),
         **{f"{s}_ms_median": _median(stages[s]) for s in O.STAGES if s != "total"},
