@@ -63,6 +63,17 @@ Metrics (every method on the same queries, timed back to back per query):
   ``safety_violations`` counts end configurations closer than d_s and transition samples
   closer than min(d_s, the start's clearance) - 5 mm (what the 1 cm check spacing
   guarantees); ``same_answers.end_collisions`` checks the raw run's ends the same way;
+- ``held_out`` (:func:`held_out`): 200 seeded random queries (:func:`held_out_queries`: a
+  standing person, sometimes a side table, a target 2-20 cm from the current tool point,
+  d_s in {2, 3, 5} cm) answered by OMRM's complete search (``OMRMOptions.complete``, what
+  ``/reconfigure`` runs) and by the default options, against a dense closed-form IK
+  reference (:func:`reference_answer`: the UR closed form over 1,024 tool-axis directions,
+  8 branches each, the lowest-RMSE solution free at its end and along its straight motion
+  with the same collision code): ``success_rate``, ``reference_success_rate``,
+  ``joint_change_rad_mean`` (mean absolute joint change of the answers),
+  ``reference_joint_change_rad_mean``, ``paired_lower`` / ``paired_higher`` (both answered:
+  OMRM's RMSE below / above the reference's), ``false_none_free`` (OMRM answered no where
+  the reference found a free answer), failures by kind, the default options' counterparts;
 - queries OMRM cannot answer go to the RRT-Connect fallback (0.5 s budget), as the hybrid
   planner does: ``fallback_after_omrm_failure``.
 """
@@ -78,6 +89,7 @@ import numpy as np
 
 from planner import collision as C
 from planner import fallback
+from planner import kinematics as K
 from planner import omrm as O
 from planner.obstacles import Obstacle, make_obstacle
 
@@ -459,6 +471,7 @@ def run(quick: bool = False) -> dict:
         _end_collides(robot, checker, np.array(r.q), q.obstacles) for q, r in raw_results if r.ok
     )
     sweep = person_sweep(db, checker)
+    held = held_out(db, checker, 40 if quick else 200)
     ok = [res for _, res in results if res.ok]
     last = [q.name for q, r in results if r.ok and not r.refined]
     changes = np.array([r.joint_change_mean_abs for r in ok]) if ok else np.array([math.nan])
@@ -546,12 +559,213 @@ def run(quick: bool = False) -> dict:
             "time_ms_median": _median([r.timings_ms["total"] for _, r in sweep]),
             "ended_by": sorted({(r.reason or "")[:60] for _, r in sweep if not r.ok}),
         },
+        "held_out": held,
         "per_query": per_query,
         "database": {k: db.info()[k] for k in ("step_deg", "cell_m", "configurations")},
         "repeats": reps,
         "bench_s": round(time.perf_counter() - t_start, 1),
     }
     return {"suite": "omrm", "metrics": _no_nan(metrics)}
+
+
+# --- the held-out-style set against a dense closed-form IK reference ----------------------------
+UR5E_D = np.array([0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996])
+UR5E_A = np.array([0.0, -0.425, -0.3922, 0.0, 0.0, 0.0])
+UR5E_ALPHA = np.array(
+    [np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0]
+)  # UR's published DH: d, a [m], alpha [rad]
+
+
+def _dh(i: int, theta: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) standard DH transform of joint i at angles theta (N,)."""
+    c, s = np.cos(theta), np.sin(theta)
+    ca, sa = np.cos(UR5E_ALPHA[i]), np.sin(UR5E_ALPHA[i])
+    T = np.zeros((theta.shape[0], 4, 4))
+    T[:, 0, 0], T[:, 0, 1], T[:, 0, 2], T[:, 0, 3] = c, -s * ca, s * sa, UR5E_A[i] * c
+    T[:, 1, 0], T[:, 1, 1], T[:, 1, 2], T[:, 1, 3] = s, c * ca, -c * sa, UR5E_A[i] * s
+    T[:, 2, 1], T[:, 2, 2], T[:, 2, 3] = sa, ca, UR5E_D[i]
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def _inv(T: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) inverses of rigid transforms T (N, 4, 4)."""
+    R = np.swapaxes(T[:, :3, :3], 1, 2)
+    out = np.zeros_like(T)
+    out[:, :3, :3] = R
+    out[:, :3, 3] = -np.einsum("nij,nj->ni", R, T[:, :3, 3])
+    out[:, 3, 3] = 1.0
+    return out
+
+
+def closed_form_ik(T: np.ndarray) -> np.ndarray:
+    """(N, 8, 6) [rad] the 8 closed-form branches for base_T_flange poses T (N, 4, 4); NaN where a branch has none.
+
+    The standard UR decomposition: theta1 from the wrist centre, theta5 and theta6 from the
+    flange axes, theta2..theta4 from the planar two-link arm in frame 1.
+    """
+    N = T.shape[0]
+    p05 = T[:, :3, 3] - UR5E_D[5] * T[:, :3, 2]
+    r = np.hypot(p05[:, 0], p05[:, 1])
+    psi = np.arctan2(p05[:, 1], p05[:, 0])
+    with np.errstate(invalid="ignore"):
+        phi = np.arccos(UR5E_D[3] / r)
+    out = np.full((N, 8, 6), np.nan)
+    for b in range(8):
+        s1, s5, s3 = (1 if b & 4 else -1), (1 if b & 2 else -1), (1 if b & 1 else -1)
+        t1 = psi + s1 * phi + np.pi / 2
+        c1, si1 = np.cos(t1), np.sin(t1)
+        p = T[:, :3, 3]
+        c5 = (p[:, 0] * si1 - p[:, 1] * c1 - UR5E_D[3]) / UR5E_D[5]
+        t5 = np.where(np.abs(c5) <= 1.0, s5 * np.arccos(np.clip(c5, -1.0, 1.0)), np.nan)
+        R = T[:, :3, :3]
+        sn5 = np.sin(t5)
+        sn5 = np.where(np.abs(sn5) < 1e-9, 1e-9, sn5)
+        t6 = np.arctan2(
+            (-R[:, 0, 1] * si1 + R[:, 1, 1] * c1) / sn5, (R[:, 0, 0] * si1 - R[:, 1, 0] * c1) / sn5
+        )
+        T14 = _inv(_dh(0, t1)) @ T @ _inv(_dh(4, t5) @ _dh(5, t6))
+        p14 = T14[:, :3, 3]
+        L2 = p14[:, 0] ** 2 + p14[:, 1] ** 2
+        with np.errstate(invalid="ignore"):
+            t3 = s3 * np.arccos((L2 - UR5E_A[1] ** 2 - UR5E_A[2] ** 2) / (2 * UR5E_A[1] * UR5E_A[2]))
+        t2 = np.arctan2(p14[:, 1], p14[:, 0]) - np.arctan2(
+            UR5E_A[2] * np.sin(t3), UR5E_A[1] + UR5E_A[2] * np.cos(t3)
+        )
+        T34 = _inv(_dh(1, t2) @ _dh(2, t3)) @ T14
+        t4 = np.arctan2(T34[:, 1, 0], T34[:, 0, 0])
+        out[:, b] = np.stack([t1, t2, t3, t4, t5, t6], axis=1)
+    return out
+
+
+def _directions(n: int) -> np.ndarray:
+    """(n, 3) unit vectors spread evenly over the sphere (Fibonacci lattice)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    phi = np.pi * (1.0 + 5**0.5) * k
+    r = np.sqrt(1.0 - z**2)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def reference_configurations(robot, q_cur: np.ndarray, target: np.ndarray, n_dirs: int = 1024) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """(M, 6) [rad] every closed-form solution putting the tool point on ``target`` (3,) [m].
+
+    Over ``n_dirs`` tool-axis directions, 8 branches each, checked with the project's FK
+    (within 1e-6 m), each joint moved to the 2 pi-equivalent nearest ``q_cur`` within the
+    limits, theta6 kept from ``q_cur`` (it does not move the tool point).
+    """
+    u = _directions(n_dirs)
+    helper = np.where(np.abs(u[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    x = np.cross(helper, u)
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    T = np.zeros((n_dirs, 4, 4))
+    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = x, np.cross(u, x), u
+    T[:, :3, 3] = target - robot.tool_offset * u
+    T[:, 3, 3] = 1.0
+    Q = closed_form_ik(T).reshape(-1, 6)
+    Q = Q[np.isfinite(Q).all(axis=1)]
+    Q[:, 5] = q_cur[5]
+    Q = Q + 2 * np.pi * np.round((q_cur - Q) / (2 * np.pi))
+    Q = np.where(Q > robot.upper, Q - 2 * np.pi, Q)
+    Q = np.where(Q < robot.lower, Q + 2 * np.pi, Q)
+    inside = np.all((Q >= robot.lower) & (Q <= robot.upper), axis=1)
+    Q = Q[inside]
+    return Q[np.linalg.norm(K.tool_position(robot, Q) - target, axis=1) < 1e-6]
+
+
+def reference_answer(robot, checker: C.FclChecker, q_cur, target, ob, d_s: float, max_motions: int = 400):  # type: ignore[no-untyped-def]
+    """The lowest-RMSE reference solution free at its end (FCL, d_s) and along its straight
+    motion (:func:`planner.collision.motion_free`, 1 cm steps), or None; (answer, capped)."""
+    Q = reference_configurations(robot, q_cur, target)
+    if len(Q) == 0:
+        return None, False
+    Q = Q[np.argsort(np.sqrt(np.mean((Q - q_cur) ** 2, axis=1)), kind="stable")]
+    motions = 0
+    for q in Q[C.classify(robot, Q, ob, d_s) != C.COLLIDING]:
+        if not checker.is_free(q, ob, d_s):
+            continue
+        if motions >= max_motions:
+            return None, True
+        motions += 1
+        if C.motion_free(robot, q_cur, q, ob, d_s, 0.01, checker)[0]:
+            return q, False
+    return None, False
+
+
+def held_out_queries(db, n: int, seed: int = 7) -> list[tuple[Query, float]]:  # type: ignore[no-untyped-def]
+    """``n`` seeded random (query, d_s): a standing person (vertical cylinder, r 0.12-0.22 m,
+    1.8 m tall) near the target's eq. 5 configuration, a side table box in 3 of 10, a target
+    2-20 cm from the current tool point, d_s in {2, 3, 5} cm, the start clear by d_s + 1 cm."""
+    rng = np.random.default_rng(seed)
+    robot, checker = db.robot, C.FclChecker(db.robot)
+    out: list[tuple[Query, float]] = []
+    while len(out) < n:
+        d_s = float(rng.choice([0.02, 0.03, 0.05]))
+        rad, ang, z = rng.uniform(0.3, 0.65), rng.uniform(-np.pi, np.pi), rng.uniform(0.05, 0.5)
+        c = db.query([rad * math.cos(ang), rad * math.sin(ang), z])
+        if len(c) == 0:
+            continue
+        q_cur = np.append(c.q[rng.integers(len(c))], rng.uniform(-np.pi, np.pi))
+        u = rng.normal(size=3)
+        target = K.tool_position(robot, q_cur)[0] + u / np.linalg.norm(u) * rng.uniform(0.02, 0.20)
+        S = K.capsule_segments(robot, _naive(robot, q_cur, target))[0]
+        k = rng.integers(1, 8)
+        xy = (S[k, 0] + rng.uniform() * (S[k, 1] - S[k, 0]))[:2] + rng.normal(size=2) * 0.1
+        obstacles = [
+            make_obstacle(
+                "person",
+                "cylinder",
+                [xy[0], xy[1], 0.9],
+                [1, 0, 0, 0],
+                radius=rng.uniform(0.12, 0.22),
+                length=1.8,
+            )
+        ]
+        if rng.uniform() < 0.3:
+            b = rng.uniform(-np.pi, np.pi)
+            centre = [0.75 * math.cos(b), 0.75 * math.sin(b), rng.uniform(0.0, 0.3) - 0.02]
+            obstacles.append(make_obstacle("table", "box", centre, [1, 0, 0, 0], size=[0.6, 0.6, 0.04]))
+        if len(db.query(target)) == 0 or not checker.is_free(q_cur, obstacles, d_s + 0.01):
+            continue
+        out.append((Query(f"held_out_{len(out)}", q_cur, target, tuple(obstacles)), d_s))
+    return out
+
+
+def held_out(db, checker: C.FclChecker, n: int = 200, seed: int = 7) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+    """OMRM (the service's complete search, and the default options) against the reference on :func:`held_out_queries`."""
+    rows = []
+    for q, d_s in held_out_queries(db, n, seed):
+        ob = C.ObstacleSet.from_obstacles(q.obstacles)
+        full = O.reconfigure(
+            db, q.q_current, q.target, ob, O.OMRMOptions(safety_distance=d_s).complete(), checker
+        )
+        default = O.reconfigure(db, q.q_current, q.target, ob, O.OMRMOptions(safety_distance=d_s), checker)
+        ref, capped = reference_answer(db.robot, checker, q.q_current, q.target, ob, d_s)
+        ref_rmse = math.nan if ref is None else float(np.sqrt(np.mean((ref - q.q_current) ** 2)))
+        ref_abs = math.nan if ref is None else float(np.mean(np.abs(ref - q.q_current)))
+        rows.append((full, default, ref is not None, capped, ref_rmse, ref_abs))
+    both = [(f.joint_change_rmse, r) for f, _, ok, _, r, _ in rows if f.ok and ok]
+    return {
+        "queries": len(rows),
+        "success_rate": float(np.mean([f.ok for f, *_ in rows])),
+        "default_success_rate": float(np.mean([d.ok for _, d, *_ in rows])),
+        "reference_success_rate": float(np.mean([ok for _, _, ok, *_ in rows])),
+        "reference_capped": sum(c for *_, c, _, _ in rows),
+        "joint_change_rad_mean": float(
+            np.mean([f.joint_change_mean_abs for f, *_ in rows if f.ok] or [math.nan])
+        ),
+        "reference_joint_change_rad_mean": float(np.nanmean([a for *_, a in rows] or [math.nan])),
+        "paired": len(both),
+        "paired_lower": sum(a < b - 1e-9 for a, b in both),
+        "paired_higher": sum(a > b + 1e-9 for a, b in both),
+        "false_none_free": sum(not f.ok and ok for f, _, ok, *_ in rows),
+        "default_false_none_free": sum(not d.ok and ok for _, d, ok, *_ in rows),
+        "failures": {k: sum(f.failure == k for f, *_ in rows) for k in O.FAILURES},
+        "default_failures": {k: sum(d.failure == k for _, d, *_ in rows) for k in O.FAILURES},
+        "time_ms_median": _median([f.timings_ms["total"] for f, *_ in rows]),
+        "time_ms_p99": _p99([f.timings_ms["total"] for f, *_ in rows]),
+        "default_time_ms_median": _median([d.timings_ms["total"] for _, d, *_ in rows]),
+    }
 
 
 def _no_nan(value: Any) -> Any:
