@@ -23,6 +23,7 @@ from planner.errors import (
     UnknownScenario,
     UnreachableTarget,
 )
+from planner.fallback import Reconfiguration
 from planner.hybrid import Event, HybridOptions, HybridPlanner, PlanResult, Session, StepResult
 from planner.kinematics import capsule_segments, jacobian, link_frames, tool_position, tool_transform
 from planner.obstacles import (
@@ -60,6 +61,7 @@ __all__ = [
     "PathResult",
     "PlanResult",
     "PlannerError",
+    "Reconfiguration",
     "RobotModel",
     "RobotModelError",
     "Scenario",

@@ -103,6 +103,13 @@ class Settings(BaseSettings):
         "restored at shutdown; None: leave Python's): how long a thread that wants the interpreter lock, such "
         "as the control loop's, waits behind a busy one",
     )
+    reconfigure_budget_ms: float = Field(
+        default=250.0,
+        gt=0,
+        le=10_000,
+        description="POST /reconfigure: wall-time bound [ms] of OMRM's complete search; when it runs out "
+        "the fallback planner (RRT-Connect, fallback time) answers with a path",
+    )
     batch_workers: int = Field(
         default=1,
         ge=1,

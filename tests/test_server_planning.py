@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from server_fixtures import PAPER_START_Q, make_client
@@ -117,6 +119,27 @@ def test_reconfigure_returns_a_free_configuration_at_the_position(client, ur5e):
     # Without the box the nearest candidate is (much) closer to the current configuration.
     free = client.post("/reconfigure", json={"position": GOAL, "q": PAPER_START_Q}).json()
     assert free["joint_change"]["rmse_rad"] < out["joint_change"]["rmse_rad"]
+
+
+def test_when_the_search_bound_runs_out_the_fallback_answers_with_a_checked_path(ur5e):
+    """POST /reconfigure never calls "none free" what a bound cut short: the fallback plans instead."""
+    from planner.collision import ObstacleSet, check_motion
+    from planner.obstacles import obstacle_from_dict
+
+    body = {"position": GOAL, "q": PAPER_START_Q, "obstacles": [BOX]}
+    with make_client(reconfigure_budget_ms=1e-6) as tight:  # the bound ends the search at once
+        r = tight.post("/reconfigure", json=body)
+    assert r.status_code == 200, r.text
+    out = r.json()
+    path = np.array(out["path"])
+    assert path.shape[1] == 6 and len(path) >= 2 and out["rank"] is None and out["via"] is None
+    np.testing.assert_allclose(path[0], PAPER_START_Q, atol=1e-9)
+    np.testing.assert_allclose(path[-1], out["q"], atol=0)
+    assert out["position_error"] < 0.01 and out["timings_ms"]["fallback"] > 0
+    assert np.linalg.norm(tool_position(ur5e, path[-1])[0] - GOAL) == pytest.approx(out["position_error"])
+    ob = ObstacleSet.from_obstacles([obstacle_from_dict(BOX)])
+    for a, b in itertools.pairwise(path):  # every leg free with the safety distance
+        assert check_motion(ur5e, a, b, ob, 0.02, 0.005).free
 
 
 def test_reconfigure_errors(client):

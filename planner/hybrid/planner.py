@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from planner import astar, omrm
+from planner import astar, fallback, omrm
 from planner import kinematics as K
 from planner.astar import GridSpec, PathResult
 from planner.database import ConfigurationDatabase
@@ -79,6 +79,24 @@ class HybridPlanner:
     ) -> omrm.OMRMResult:
         """OMRM for one waypoint: the free candidate for ``target`` nearest to ``q``."""
         return omrm.reconfigure(self.database, q, target, obstacles, options or self.options.omrm)
+
+    def reconfigure_or_plan(
+        self,
+        q: np.ndarray,
+        target: np.ndarray,
+        obstacles: Sequence[Obstacle],
+        options: omrm.OMRMOptions | None = None,
+    ) -> fallback.Reconfiguration:
+        """OMRM for ``target`` (3,) [m] from ``q`` (6,) [rad]; when a latency bound ends its search,
+        RRT-Connect to the nearest free candidates within ``options.fallback_time_s``."""
+        return fallback.reconfigure_or_plan(
+            self.database,
+            q,
+            target,
+            obstacles,
+            options or self.options.omrm,
+            time_limit_s=self.options.fallback_time_s,
+        )
 
     def start_configuration(self, position: np.ndarray, obstacles: Sequence[Obstacle] = ()) -> np.ndarray:
         """A free configuration reaching ``position`` (3,) [m], nearest to the robot's home pose."""

@@ -27,7 +27,7 @@ import numpy as np
 from fastapi import APIRouter, Response
 from pydantic import BaseModel
 
-from planner import HybridPlanner, PlanResult
+from planner import HybridPlanner, PlanResult, tool_position
 from server.api.schemas import (
     EventPublic,
     JointChange,
@@ -103,30 +103,49 @@ async def reconfigure(body: ReconfigureRequest, rt: RuntimeDep) -> Response:
     ``none_free`` when every candidate is shown colliding at its end or in its transition,
     ``budget`` when the hard bound ended the search first).
     """
-    return await offload(rt.planning_pool, partial(_reconfigure, body, rt.planner, rt.world))
+    return await offload(
+        rt.planning_pool, partial(_reconfigure, body, rt.planner, rt.world, rt.settings.reconfigure_budget_ms)
+    )
 
 
-def _reconfigure(body: ReconfigureRequest, planner: HybridPlanner, world: World) -> Response:
+def _reconfigure(
+    body: ReconfigureRequest, planner: HybridPlanner, world: World, budget_ms: float
+) -> Response:
     q = planner.check_joint_limits(body.q)
     obstacles, version = request_world(body.obstacles, world)
     options = replace(
         planner.options.with_request(safety_distance=body.safety_distance).omrm,
         refine=body.refine,
         transition_check=body.transition_check,
-    ).complete()
-    res = planner.reconfigure(q, np.array(body.position), obstacles, options)
-    res.raise_for_failure()
-    assert res.q is not None
+    ).complete(budget_ms)
+    target = np.array(body.position)
+    found = planner.reconfigure_or_plan(q, target, obstacles, options)
+    res = found.omrm
+    if found.path is None:
+        res.raise_for_failure()
+    answer = found.q
+    assert answer is not None
+    if found.path is None:
+        change = JointChange(rmse_rad=res.joint_change_rmse, mean_abs_rad=res.joint_change_mean_abs)
+        error, timings = res.position_error, dict(res.timings_ms)
+    else:  # the fallback's path ends on a database candidate (within zeta of the target)
+        d = answer - q
+        change = JointChange(rmse_rad=float(np.sqrt(np.mean(d**2))), mean_abs_rad=float(np.mean(np.abs(d))))
+        error = float(np.linalg.norm(tool_position(planner.robot, answer)[0] - target))
+        fallback_ms = found.fallback.time_ms if found.fallback is not None else 0.0
+        timings = {**res.timings_ms, "fallback": fallback_ms}
+        timings["total"] = res.timings_ms.get("total", 0.0) + fallback_ms
     out = ReconfigureResponse(
-        q=res.q.tolist(),
-        joint_change=JointChange(rmse_rad=res.joint_change_rmse, mean_abs_rad=res.joint_change_mean_abs),
-        position_error=res.position_error,
+        q=answer.tolist(),
+        joint_change=change,
+        position_error=error,
         candidates=res.candidates,
         checked=res.checked,
-        rank=res.rank,
-        refined=res.refined,
-        via=None if res.via is None else res.via.tolist(),
-        timings_ms=dict(res.timings_ms),
+        rank=res.rank if found.path is None else None,
+        refined=res.refined if found.path is None else False,
+        via=None if res.via is None or found.path is not None else res.via.tolist(),
+        path=None if found.path is None else found.path.tolist(),
+        timings_ms=timings,
         world_version=version,
     )
     return _json(out)

@@ -92,6 +92,11 @@ class ReconfigureResponse(BaseModel):
         description="a configuration to pass through on the way to q [rad] (the straight motion to q "
         "collides; both legs are checked); null: move straight to q"
     )
+    path: list[list[float]] | None = Field(
+        None,
+        description="when OMRM's latency bound ended its search: the fallback planner's (RRT-Connect) "
+        "checked joint path from q to the answer [rad], each (6,); null: OMRM answered",
+    )
     timings_ms: dict[str, float] = Field(description="per stage and total [ms]")
     world_version: int | None = Field(description="live world version used; null: the request's obstacles")
 
