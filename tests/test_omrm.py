@@ -565,3 +565,76 @@ def test_complete_search_says_none_free_only_with_every_candidate_shown_collidin
         "failure": "none_free", "candidates": res.candidates, "checked": res.candidates, "free_at_end": 0,
         "transitions_checked": 0, "transitions_free": 0, "fallback_tried": False,
     }  # fmt: skip
+
+
+def _det(robot, q) -> float:
+    return abs(float(np.linalg.det(K.flange_jacobian(robot, q)[0])))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_no_answer_is_below_the_singularity_threshold(db, checker, q_start, seed):
+    """Over seeded scenes and targets, default, unrefined and complete (minimising) searches:
+    |det J| of the flange Jacobian (numpy, planner.kinematics) is never below the threshold."""
+    robot = db.robot
+    rng = np.random.default_rng(100 + seed)
+    variants = [O.OMRMOptions(), O.OMRMOptions(refine=False), O.OMRMOptions().complete(5000.0)]
+    answers = 0
+    for target, obstacles in _scenes(db, q_start, 6, 200 + seed):
+        q0 = q_start.copy()
+        q0[5] = rng.uniform(-1.0, 1.0)
+        for opts in variants:
+            res = O.reconfigure(db, q0, target, obstacles, opts, checker)
+            if res.ok:
+                answers += 1
+                assert _det(robot, res.q) >= robot.singularity_det_min, (opts, res)
+    assert answers > 0
+
+
+def test_a_refinement_ending_singular_is_not_accepted(db, checker, q_start, monkeypatch):
+    """A refinement that ends precise and clear but with theta5 = 0 (the wrist singularity,
+    det J = 0) is refused: the answer is the unrefined candidate, the refusals are counted."""
+    from planner.omrm import search as S
+
+    robot = db.robot
+    real = S.refine_clear
+
+    def singular(robot_, q, target, ob, d_s, **kw):
+        q_ref, _, _, steps, _ = real(robot_, q, target, ob, d_s, **kw)
+        q_ref = q_ref.copy()
+        q_ref[4] = 0.0
+        return q_ref, 0.0, True, steps, 1.0
+
+    monkeypatch.setattr(S, "refine_clear", singular)
+    res = O.reconfigure(db, q_start, X0 + np.array([0.05, 0.03, 0.0]), [], O.OMRMOptions(), checker)
+    assert res.ok and not res.refined
+    assert res.singular_rejected >= 1
+    assert _det(robot, res.q) >= robot.singularity_det_min
+    none = O.reconfigure(
+        db, q_start, X0 + np.array([0.05, 0.03, 0.0]), [], O.OMRMOptions(require_refined=True), checker
+    )
+    assert not none.ok and "singularity threshold" in (none.reason or "")
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_minimized_answers_are_closer_and_pass_every_check(db, checker, q_start, seed):
+    """minimize_joint_change: never a higher RMSE than the search's own answer; a moved answer
+    is on its target, within limits, regular, free (FCL) and its straight motion is free."""
+    robot = db.robot
+    plain, mini = O.OMRMOptions(), O.OMRMOptions(minimize_joint_change=True)
+    moved = 0
+    for target, obstacles in _scenes(db, q_start, 6, 300 + seed):
+        a = O.reconfigure(db, q_start, target, obstacles, plain, checker)
+        b = O.reconfigure(db, q_start, target, obstacles, mini, checker)
+        assert a.ok == b.ok
+        if not a.ok:
+            continue
+        assert b.joint_change_rmse <= a.joint_change_rmse + 1e-12
+        if b.minimized:
+            moved += 1
+            assert b.joint_change_rmse < a.joint_change_rmse and b.via is None
+            assert np.linalg.norm(K.tool_position(robot, b.q)[0] - target) < 1e-3
+            assert np.all(b.q >= robot.lower) and np.all(b.q <= robot.upper)
+            assert _det(robot, b.q) >= robot.singularity_det_min
+            assert checker.is_free(b.q, obstacles, plain.safety_distance)
+            _assert_transition_free(checker, robot, q_start, b, obstacles)
+    assert moved > 0

@@ -219,3 +219,35 @@ def test_pseudo_inverse_steps_are_numpys_eq5_iteration(db):
             expected = expected + np.linalg.pinv(K.jacobian(robot, expected)[0]) @ err
         got = RF.pseudo_inverse_steps(robot, q, x, iters, 1e-5)
         np.testing.assert_allclose(got, expected, atol=1e-11)
+
+
+def test_flange_det_matches_the_numpy_flange_jacobian(db, rng):
+    robot = db.robot
+    for _ in range(20):
+        q = rng.uniform(robot.lower, robot.upper)
+        expected = abs(np.linalg.det(K.flange_jacobian(robot, q)[0]))
+        assert RF.flange_det(robot, q) == pytest.approx(expected, rel=1e-9, abs=1e-15)
+
+
+def test_minimize_joint_change_stays_on_target_regular_and_clear(db, q_start, rng):
+    """Each result keeps the tool point, the limits, |det J| and layer (a)'s clearance, and is
+    never farther from q_ref than the start; without obstacles it moves (3 free dimensions)."""
+    robot, none = db.robot, C.ObstacleSet.from_obstacles([])
+    moved = 0
+    for _ in range(10):
+        target = K.tool_position(robot, q_start)[0] + rng.uniform(-0.1, 0.1, 3)
+        q0, err0 = O.refine_configuration(
+            robot, q_start + rng.uniform(-0.4, 0.4, 6), target, tol_m=1e-7, iters=30
+        )
+        if err0 > 1e-6 or RF.flange_det(robot, q0) < robot.singularity_det_min:
+            continue
+        q, err, steps = RF.minimize_joint_change(robot, q0, q_start, target, none, D_S)
+        assert np.linalg.norm(K.tool_position(robot, q)[0] - target) == pytest.approx(err, abs=1e-12)
+        assert err < 1e-4
+        assert np.sum((q - q_start) ** 2) <= np.sum((q0 - q_start) ** 2)
+        assert np.all(q >= robot.lower) and np.all(q <= robot.upper)
+        assert abs(np.linalg.det(K.flange_jacobian(robot, q)[0])) >= robot.singularity_det_min
+        if steps:  # a kept step is clear (q0 itself may not be)
+            assert C.clearance_state(robot, q, none, D_S)[1] is False  # no self or plane contact
+        moved += steps > 0
+    assert moved > 0

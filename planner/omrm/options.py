@@ -76,6 +76,11 @@ class OMRMOptions:
             end and transition) instead of ever returning one unrefined.
         hard_budget_ms: wall time [ms] after which the search ends with ``failure="budget"``
             (checked before each collision-free candidate is considered); None: no limit.
+        minimize_joint_change: after the search has its answer, lower its RMSE to the current
+            configuration along the answer's self-motion manifold (the 3-dimensional null
+            space of the tool-position task, :func:`planner.refine.minimize_joint_change`);
+            the moved configuration is kept only if it passes every check an answer passes
+            (position, limits, |det J|, layer (a) and FCL, cone, transition) with a lower RMSE.
         fcl_all_pairs: ask FCL about every capsule-obstacle pair of every candidate layer
             (a) does not prove colliding, not only the pairs it left open. Same answers
             (FCL's GJK distance is never below the true one, and a proved pair has
@@ -102,6 +107,7 @@ class OMRMOptions:
     via_unrefined: bool = True
     require_refined: bool = False
     hard_budget_ms: float | None = None
+    minimize_joint_change: bool = False
 
     def complete(self, hard_budget_ms: float = COMPLETE_BUDGET_MS) -> OMRMOptions:
         """These options without the soft latency bounds, within one hard wall-time bound.
@@ -109,6 +115,7 @@ class OMRMOptions:
         ``max_transitions``, ``transition_budget`` and ``screen_budget`` are lifted, so the
         search ends "none free" only after every candidate is shown colliding at its end or
         in its transition; ``hard_budget_ms`` [ms] > 0 still ends it (``failure="budget"``).
+        ``minimize_joint_change`` is switched on.
         """
         return replace(
             self,
@@ -116,6 +123,7 @@ class OMRMOptions:
             transition_budget=None,
             screen_budget=None,
             hard_budget_ms=hard_budget_ms,
+            minimize_joint_change=True,
         )
 
     def __post_init__(self) -> None:
@@ -186,6 +194,10 @@ class OMRMResult:
         free_at_end: ranked candidates found free at their end (screen and FCL).
         transitions_checked: free candidates whose transition got a verdict (free or colliding).
         transitions_free: of those, the ones whose transition is free.
+        singular_rejected: configurations (refined or not) dropped because |det J| of the
+            flange Jacobian is below ``robot.singularity_det_min``.
+        minimized: the answer was moved along its self-motion manifold to a lower RMSE
+            (``OMRMOptions.minimize_joint_change``).
         fallback_tried: the fallback planner was asked after this search (set by its caller).
         failure: None when ``ok``; otherwise one of :data:`FAILURES`: ``"unreachable"`` (the
             database has no candidate for the target), ``"none_free"`` (every candidate
@@ -213,6 +225,8 @@ class OMRMResult:
     free_at_end: int = 0
     transitions_checked: int = 0
     transitions_free: int = 0
+    singular_rejected: int = 0
+    minimized: bool = False
     fallback_tried: bool = False
 
     def counts(self) -> dict[str, object]:

@@ -32,7 +32,7 @@ from planner.collision import (
 )
 from planner.obstacles import Obstacle
 from planner.omrm.screening import Screener
-from planner.refine import GOAL_M, refine_clear
+from planner.refine import GOAL_M, flange_det, minimize_joint_change, refine_clear
 
 from .budget import BudgetSpent, SearchBudget
 from .common import _prepare, _result, _timings, _transition_safety, _verify_start, default_checker
@@ -123,6 +123,7 @@ class _Search:
         self.unrefinable = 0  # free candidates skipped by require_refined
         self.free_end = 0  # ranked candidates found free at their end
         self.trans_free = 0  # free candidates whose transition was found free
+        self.singular = 0  # configurations dropped for |det J| < robot.singularity_det_min
         self.last_resort: _Candidate | None = None
         self.after_last_resort = 0
         self.first = True  # no candidate has been considered yet
@@ -155,7 +156,7 @@ class _Search:
                 if answer is not None:
                     return answer
         except BudgetSpent as stop:
-            return self._fail(str(stop), BUDGET)
+            return self._fail(str(stop) + self._singular_note(), BUDGET)
         return self._exhausted()
 
     def _start(self) -> OMRMResult | None:
@@ -240,6 +241,8 @@ class _Search:
         if status != FREE:
             return self._skip()
         self.trans_free += self.opts.transition_check
+        if not self._regular(cand.q):  # the database prunes these; a guard at the threshold's edge
+            return None
         if not self.opts.refine:
             return self._finish(cand.q, cand.error, cand.rank, False)
         self.last_resort = cand
@@ -252,7 +255,16 @@ class _Search:
         reason = self.budget.screen_stop(self.checked, self.candidates)
         if reason is not None:
             return self._fail(reason, BUDGET)
-        return self._fail(self._none_free_reason(), NONE_FREE)
+        return self._fail(self._none_free_reason() + self._singular_note(), NONE_FREE)
+
+    def _singular_note(self) -> str:
+        """What the singularity threshold removed, for a reason ("" when nothing)."""
+        if not self.singular:
+            return ""
+        return (
+            f"; {self.singular} otherwise usable configurations were dropped below the singularity "
+            f"threshold (|det J| < {self.robot.singularity_det_min:g} m^3)"
+        )
 
     def _none_free_reason(self) -> str:
         C, skipped = self.candidates, self.budget.skipped
@@ -300,7 +312,8 @@ class _Search:
     def _refine(self, q_raw: np.ndarray) -> tuple[np.ndarray, float, bool]:
         """(q_ref (n,) [rad], its error [m], usable): refined onto the target with clearance.
 
-        Usable: clear, error below ``PRECISION_M``, inside the cone, and free (a margin of
+        Usable: clear, error below ``PRECISION_M``, |det J| at or above the robot's
+        singularity threshold, inside the cone, and free (a margin of
         TOL_M is the screen's FREE verdict, which FCL cannot overturn; below it FCL decides).
         """
         opts, robot = self.opts, self.robot
@@ -309,9 +322,10 @@ class _Search:
         if clear and err_ref >= PRECISION_M:  # held off by a clearance goal: closer to d_s
             q_ref, err_ref, clear, margin = self._refine_step(q_ref, CLOSE_GOAL_M)
         cone = self.cone
+        precise = clear and err_ref < PRECISION_M
+        regular = precise and self._regular(q_ref)
         ok = (
-            clear
-            and err_ref < PRECISION_M
+            regular
             and (cone is None or bool(forward(robot, q_ref)[2][0] @ cone[0] >= cone[1] - 1e-12))
             and (
                 (margin >= TOL_M and not opts.fcl_all_pairs)
@@ -320,6 +334,13 @@ class _Search:
         )
         self.timings["refine"] += (time.perf_counter() - t) * 1e3
         return q_ref, err_ref, bool(ok)
+
+    def _regular(self, q: np.ndarray) -> bool:
+        """|det J| of the flange Jacobian at q (6,) [rad] is at or above ``robot.singularity_det_min``; counted if not."""
+        if flange_det(self.robot, q) >= self.robot.singularity_det_min:
+            return True
+        self.singular += 1
+        return False
 
     def _refine_step(self, q: np.ndarray, goal_m: float) -> tuple[np.ndarray, float, bool, float]:
         """One :func:`planner.refine.refine_clear` pass with clearance goal ``goal_m`` [m]: (q, error, clear, margin)."""
@@ -372,15 +393,53 @@ class _Search:
             "free_at_end": self.free_end,
             "transitions_checked": self.budget.skipped + self.trans_free,
             "transitions_free": self.trans_free,
+            "singular_rejected": self.singular,
         }
 
     def _finish(
         self, q: np.ndarray, error: float, rank: int, refined: bool, via: np.ndarray | None = None
     ) -> OMRMResult:
+        minimized = False
+        if self.opts.minimize_joint_change:
+            better = self._minimize(q)
+            if better is not None:
+                q, error, refined, via, minimized = better[0], better[1], True, None, True
         return _result(
             True, q, self.q_cur, self.target, error, self.candidates, self.checked, self.timings, self.t0,
-            rank=rank, refined=refined, via=via, **self._counters(),
+            rank=rank, refined=refined, via=via, minimized=minimized, **self._counters(),
         )  # fmt: skip
+
+    def _minimize(self, q: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """(q', error [m]) with a lower RMSE to the current q on q's self-motion manifold, or None.
+
+        q' passes every check an answer passes: within ``refine_tol_m`` of the target, joint
+        limits, |det J| (in :func:`planner.refine.minimize_joint_change`), layer (a) and FCL
+        at d_s, the cone, and a free straight transition (a spent budget keeps q).
+        """
+        opts, t = self.opts, time.perf_counter()
+        q_new, err, steps = minimize_joint_change(
+            self.robot, q, self.q_cur, self.target, self.ob, self.d_s, tol_m=opts.refine_tol_m
+        )
+        ok = (
+            steps > 0
+            and float(np.sum((q_new - self.q_cur) ** 2)) < float(np.sum((q - self.q_cur) ** 2))
+            and flange_det(self.robot, q_new) >= self.robot.singularity_det_min
+            and (
+                self.cone is None
+                or bool(forward(self.robot, q_new)[2][0] @ self.cone[0] >= self.cone[1] - 1e-12)
+            )
+            and free_config(self.robot, q_new, self.ob, self.d_s, self.checker, all_pairs=opts.fcl_all_pairs)
+        )
+        self.timings["refine"] += (time.perf_counter() - t) * 1e3
+        if not ok:
+            return None
+        if opts.transition_check:
+            try:
+                if self._walk(q_new) != FREE:
+                    return None
+            except BudgetSpent:
+                return None
+        return q_new, err
 
     def _finish_last_resort(self) -> OMRMResult:
         assert self.last_resort is not None

@@ -31,7 +31,7 @@ from planner.kinematics import tool_position
 from planner.obstacles import make_obstacle
 from planner.omrm.ranking import select_next
 from planner.omrm.screening import Screener
-from planner.refine import refine_clear, refine_configuration
+from planner.refine import flange_det, minimize_joint_change, refine_clear, refine_configuration
 
 from .literal import reconfigure_literal
 from .options import CandidateSource, OMRMOptions
@@ -59,6 +59,8 @@ KERNELS = (
     ("planner.collision.walk", "_motion_kernel"),
     ("planner.refine.clear", "_refine_clear_kernel"),
     ("planner.refine.dls", "_refine_kernel"),
+    ("planner.refine.nullspace", "_flange_det"),
+    ("planner.refine.nullspace", "_nullspace_kernel"),
 )
 
 
@@ -118,5 +120,7 @@ def warm_up(db: CandidateSource, safety_distance: float = 0.02) -> float:
     checker.is_free(q, ob, d_s, self_check=False, pairs=pairs_open(robot, q, ob, d_s))
     refine_clear(robot, q2, target, ob, d_s)
     refine_configuration(robot, q2, target)
+    flange_det(robot, q)
+    minimize_joint_change(robot, q2, q, target, ob, d_s)
     forward(robot, q)
     return time.perf_counter() - t0

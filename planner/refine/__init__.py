@@ -45,7 +45,8 @@ zeta (1 cm on the default database) from the target. Two refinements, both compi
 Units: [m], [rad]; positions in the robot base frame.
 
 Modules: :mod:`~planner.refine.dls` (plain DLS), :mod:`~planner.refine.clear` (with clearance
-constraints).
+constraints), :mod:`~planner.refine.nullspace` (|det J| of the flange Jacobian and the smallest
+joint change along the self-motion manifold of the position task).
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ from .clear import (
 from .clear import _constraint as _constraint
 from .clear import _constraints_all as _constraints_all
 from .dls import pseudo_inverse_steps, refine_configuration
+from .nullspace import flange_det, minimize_joint_change
 
 __all__ = [
     "ACTIVATION_M",
@@ -72,6 +74,8 @@ __all__ = [
     "MAX_POSITION_STEP_M",
     "SELF_PLANE_GOAL_M",
     "STALL_RATIO",
+    "flange_det",
+    "minimize_joint_change",
     "pseudo_inverse_steps",
     "refine_clear",
     "refine_configuration",
