@@ -80,6 +80,7 @@ Metrics (every method on the same queries, timed back to back per query):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -731,40 +732,98 @@ def held_out_queries(db, n: int, seed: int = 7) -> list[tuple[Query, float]]:  #
     return out
 
 
-def held_out(db, checker: C.FclChecker, n: int = 200, seed: int = 7) -> dict[str, Any]:  # type: ignore[no-untyped-def]
-    """OMRM (the service's complete search, and the default options) against the reference on :func:`held_out_queries`."""
-    rows = []
-    for q, d_s in held_out_queries(db, n, seed):
-        ob = C.ObstacleSet.from_obstacles(q.obstacles)
-        full = O.reconfigure(
-            db, q.q_current, q.target, ob, O.OMRMOptions(safety_distance=d_s).complete(), checker
-        )
-        default = O.reconfigure(db, q.q_current, q.target, ob, O.OMRMOptions(safety_distance=d_s), checker)
-        ref, capped = reference_answer(db.robot, checker, q.q_current, q.target, ob, d_s)
-        ref_rmse = math.nan if ref is None else float(np.sqrt(np.mean((ref - q.q_current) ** 2)))
-        ref_abs = math.nan if ref is None else float(np.mean(np.abs(ref - q.q_current)))
-        rows.append((full, default, ref is not None, capped, ref_rmse, ref_abs))
-    both = [(f.joint_change_rmse, r) for f, _, ok, _, r, _ in rows if f.ok and ok]
-    return {
-        "queries": len(rows),
-        "success_rate": float(np.mean([f.ok for f, *_ in rows])),
-        "default_success_rate": float(np.mean([d.ok for _, d, *_ in rows])),
-        "reference_success_rate": float(np.mean([ok for _, _, ok, *_ in rows])),
-        "reference_capped": sum(c for *_, c, _, _ in rows),
-        "joint_change_rad_mean": float(
-            np.mean([f.joint_change_mean_abs for f, *_ in rows if f.ok] or [math.nan])
+def _held_out_collides(robot, checker: C.FclChecker, q0, res, d_s: float) -> tuple[bool, bool]:  # type: ignore[no-untyped-def]
+    """(collides, violates) of an answer, FCL only: contact (or self, plane) anywhere along the
+    transition (through ``res.via``) and at the end; the end closer than d_s - 0.1 mm."""
+    path = [q0] if res.via is None else [q0, np.asarray(res.via)]
+    collides = False
+    for a, b in zip(path, [*path[1:], np.asarray(res.q)], strict=True):
+        for t in C.motion_samples(robot, a, b, 0.002):
+            q = a + t * (b - a)
+            if (
+                checker.distance(q, res.obstacles) < 0
+                or checker.self_collision(q)
+                or C.plane_collision(robot, q)[0]
+            ):
+                collides = True
+    return collides, checker.distance(np.asarray(res.q), res.obstacles) < d_s - 1e-4
+
+
+def _held_out_row(db, checker: C.FclChecker, q, d_s: float) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+    """One held-out query: the complete search with and without minimize_joint_change, the
+    default options, the reference; FCL collisions and |det J| of every answer."""
+    robot = db.robot
+    ob = C.ObstacleSet.from_obstacles(q.obstacles)
+    complete = O.OMRMOptions(safety_distance=d_s).complete()
+    row: dict[str, Any] = {
+        "full": O.reconfigure(db, q.q_current, q.target, ob, complete, checker),
+        "plain": O.reconfigure(
+            db, q.q_current, q.target, ob, dataclasses.replace(complete, minimize_joint_change=False), checker
         ),
-        "reference_joint_change_rad_mean": float(np.nanmean([a for *_, a in rows] or [math.nan])),
+        "default": O.reconfigure(db, q.q_current, q.target, ob, O.OMRMOptions(safety_distance=d_s), checker),
+    }
+    ref, row["capped"] = reference_answer(robot, checker, q.q_current, q.target, ob, d_s)
+    row["ref_ok"] = ref is not None
+    row["ref_rmse"] = math.nan if ref is None else float(np.sqrt(np.mean((ref - q.q_current) ** 2)))
+    row["ref_abs"] = math.nan if ref is None else float(np.mean(np.abs(ref - q.q_current)))
+    collisions = violations = singular = 0
+    for name in ("full", "plain", "default"):
+        res = row[name]
+        if not res.ok:
+            continue
+        c, v = _held_out_collides(robot, checker, q.q_current, _WithObstacles(res, q.obstacles), d_s)
+        collisions, violations = collisions + c, violations + v
+        singular += int(abs(np.linalg.det(K.flange_jacobian(robot, res.q)[0])) < robot.singularity_det_min)
+    row.update(collisions=collisions, violations=violations, singular=singular)
+    return row
+
+
+class _WithObstacles:
+    """An OMRMResult's q and via with the query's obstacles (for :func:`_held_out_collides`)."""
+
+    def __init__(self, res: O.OMRMResult, obstacles: Any) -> None:
+        self.q, self.via, self.obstacles = res.q, res.via, list(obstacles)
+
+
+def _held_out_side(rows: list[dict[str, Any]], key: str) -> dict[str, Any]:
+    """Success, joint change, paired comparison with the reference and times of one variant."""
+    res = [r[key] for r in rows]
+    both = [(r[key].joint_change_rmse, r["ref_rmse"]) for r in rows if r[key].ok and r["ref_ok"]]
+    times = [x.timings_ms["total"] for x in res]
+    return {
+        "success_rate": float(np.mean([x.ok for x in res])),
+        "joint_change_rad_mean": float(np.mean([x.joint_change_mean_abs for x in res if x.ok] or [math.nan])),
         "paired": len(both),
         "paired_lower": sum(a < b - 1e-9 for a, b in both),
         "paired_higher": sum(a > b + 1e-9 for a, b in both),
-        "false_none_free": sum(not f.ok and ok for f, _, ok, *_ in rows),
-        "default_false_none_free": sum(not d.ok and ok for _, d, ok, *_ in rows),
-        "failures": {k: sum(f.failure == k for f, *_ in rows) for k in O.FAILURES},
-        "default_failures": {k: sum(d.failure == k for _, d, *_ in rows) for k in O.FAILURES},
-        "time_ms_median": _median([f.timings_ms["total"] for f, *_ in rows]),
-        "time_ms_p99": _p99([f.timings_ms["total"] for f, *_ in rows]),
-        "default_time_ms_median": _median([d.timings_ms["total"] for _, d, *_ in rows]),
+        "false_none_free": sum(not r[key].ok and r["ref_ok"] for r in rows),
+        "failures": {k: sum(x.failure == k for x in res) for k in O.FAILURES},
+        "time_ms_median": _median(times),
+        "time_ms_p99": _p99(times),
+        "minimized": sum(x.minimized for x in res),
+    }
+
+
+def held_out(db, checker: C.FclChecker, n: int = 200, seed: int = 7) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+    """OMRM (the service's complete search, with minimize_joint_change as complete() sets it and
+    without, and the default options) against the reference on :func:`held_out_queries`."""
+    rows = [_held_out_row(db, checker, q, d_s) for q, d_s in held_out_queries(db, n, seed)]
+    full, plain, default = (_held_out_side(rows, k) for k in ("full", "plain", "default"))
+    return {
+        "queries": len(rows),
+        **{k: v for k, v in full.items() if k != "minimized"},
+        "minimized": full["minimized"],
+        "reference_success_rate": float(np.mean([r["ref_ok"] for r in rows])),
+        "reference_capped": sum(r["capped"] for r in rows),
+        "reference_joint_change_rad_mean": float(np.nanmean([r["ref_abs"] for r in rows] or [math.nan])),
+        "collisions": sum(r["collisions"] for r in rows),
+        "violations": sum(r["violations"] for r in rows),
+        "below_singularity_threshold": sum(r["singular"] for r in rows),
+        "without_minimize": {k: v for k, v in plain.items() if k != "minimized"},
+        "default_success_rate": default["success_rate"],
+        "default_false_none_free": default["false_none_free"],
+        "default_failures": default["failures"],
+        "default_time_ms_median": default["time_ms_median"],
     }
 
 
