@@ -16,6 +16,22 @@ from planner.collision import _chain, robot_arrays
 from planner.robot import RobotModel
 
 
+@njit(cache=True, inline="always")
+def _axis_and_origin(origins, axes, F, i, z, o):  # type: ignore[no-untyped-def]
+    """Joint i's axis z (3,) and origin o (3,) in the base frame from the link frames F (n + 1, 4, 4):
+    its frame before its rotation is F[i] @ origins[i] (origins (n, 4, 4), axes (n, 3))."""
+    for r in range(3):
+        o[r] = F[i, r, 3]
+        z[r] = 0.0
+        for c in range(3):
+            o[r] += F[i, r, c] * origins[i, c, 3]
+        for c in range(3):
+            rc = 0.0
+            for k in range(3):
+                rc += F[i, r, k] * origins[i, k, c]
+            z[r] += rc * axes[i, c]
+
+
 @njit(cache=True)
 def _tool_and_jacobian(origins, axes, tool_T, q, F, p, J):  # type: ignore[no-untyped-def]
     n = origins.shape[0]
@@ -25,19 +41,10 @@ def _tool_and_jacobian(origins, axes, tool_T, q, F, p, J):  # type: ignore[no-un
         for c in range(3):
             s += F[n, r, c] * tool_T[c, 3]
         p[r] = s
+    z = np.empty(3)
+    o = np.empty(3)
     for i in range(n):
-        # joint i's frame before its rotation: F[i] @ origins[i]
-        z = np.zeros(3)
-        o = np.zeros(3)
-        for r in range(3):
-            o[r] = F[i, r, 3]
-            for c in range(3):
-                o[r] += F[i, r, c] * origins[i, c, 3]
-            for c in range(3):
-                rc = 0.0
-                for k in range(3):
-                    rc += F[i, r, k] * origins[i, k, c]
-                z[r] += rc * axes[i, c]
+        _axis_and_origin(origins, axes, F, i, z, o)
         vx, vy, vz = p[0] - o[0], p[1] - o[1], p[2] - o[2]
         J[0, i] = z[1] * vz - z[2] * vy
         J[1, i] = z[2] * vx - z[0] * vz

@@ -25,7 +25,7 @@ from planner.collision import ObstacleSet, _chain, robot_arrays
 from planner.robot import RobotModel
 
 from .clear import ACTIVATION_M, _constraints_all, _robot_tuple, _segments_from_frames
-from .dls import _tool_and_jacobian
+from .dls import _axis_and_origin, _tool_and_jacobian
 
 CORRECTION_STEPS = 4  # DLS position corrections after each null-space step
 MAX_NULL_STEP_RAD = 0.3  # [rad] the largest joint change of one null-space step
@@ -42,18 +42,10 @@ def _flange_det(origins, axes, flange_T, q, F):  # type: ignore[no-untyped-def]
         for c in range(3):
             p[r] += F[n, r, c] * flange_T[c, 3]
     M = np.empty((6, n))
+    z = np.empty(3)
+    o = np.empty(3)
     for i in range(n):
-        z = np.zeros(3)
-        o = np.zeros(3)
-        for r in range(3):
-            o[r] = F[i, r, 3]
-            for c in range(3):
-                o[r] += F[i, r, c] * origins[i, c, 3]
-            for c in range(3):
-                rc = 0.0
-                for k in range(3):
-                    rc += F[i, r, k] * origins[i, k, c]
-                z[r] += rc * axes[i, c]
+        _axis_and_origin(origins, axes, F, i, z, o)
         vx, vy, vz = p[0] - o[0], p[1] - o[1], p[2] - o[2]
         M[0, i] = z[1] * vz - z[2] * vy
         M[1, i] = z[2] * vx - z[0] * vz
