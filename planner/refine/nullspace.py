@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from planner.collision import ObstacleSet, _chain, robot_arrays
+from planner.collision import ObstacleSet, robot_arrays
 from planner.robot import RobotModel
 
 from .clear import ACTIVATION_M, _constraints_all, _robot_tuple, _segments_from_frames
@@ -33,23 +33,17 @@ MAX_NULL_STEP_RAD = 0.3  # [rad] the largest joint change of one null-space step
 
 @njit(cache=True)
 def _flange_det(origins, axes, flange_T, q, F):  # type: ignore[no-untyped-def]
-    """|det| of the (6, n) flange Jacobian at q (n,) [rad]; F (n + 1, 4, 4) is scratch."""
+    """|det| of the (6, n) flange Jacobian at q (n,) [rad]; F (n + 1, 4, 4) is scratch.
+
+    Linear rows: the position Jacobian of the flange point; angular rows: the joint axes.
+    """
     n = origins.shape[0]
-    _chain(origins, axes, q, F)
-    p = np.zeros(3)
-    for r in range(3):
-        p[r] = F[n, r, 3]
-        for c in range(3):
-            p[r] += F[n, r, c] * flange_T[c, 3]
     M = np.empty((6, n))
+    _tool_and_jacobian(origins, axes, flange_T, q, F, np.empty(3), M[:3])
     z = np.empty(3)
     o = np.empty(3)
     for i in range(n):
         _axis_and_origin(origins, axes, F, i, z, o)
-        vx, vy, vz = p[0] - o[0], p[1] - o[1], p[2] - o[2]
-        M[0, i] = z[1] * vz - z[2] * vy
-        M[1, i] = z[2] * vx - z[0] * vz
-        M[2, i] = z[0] * vy - z[1] * vx
         M[3, i], M[4, i], M[5, i] = z[0], z[1], z[2]
     return abs(np.linalg.det(M))
 
