@@ -793,6 +793,7 @@ def _held_out_side(rows: list[dict[str, Any]], key: str) -> dict[str, Any]:
     return {
         "success_rate": float(np.mean([x.ok for x in res])),
         "joint_change_rad_mean": float(np.mean([x.joint_change_mean_abs for x in res if x.ok] or [math.nan])),
+        "position_error_m_max": max((x.position_error for x in res if x.ok), default=math.nan),
         "paired": len(both),
         "paired_lower": sum(a < b - 1e-9 for a, b in both),
         "paired_higher": sum(a > b + 1e-9 for a, b in both),
