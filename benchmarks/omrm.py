@@ -500,11 +500,11 @@ def run(quick: bool = False) -> dict:
             [t - lk for t, lk in zip(times, stages["lookup"], strict=True)]
         ),
         "candidates_median": _median([p["candidates"] for p in per_query]),
-        "joint_change_rad_mean": float(np.mean(changes)),
+        "standard_joint_change_rad_mean": float(np.mean(changes)),
         "joint_change_rad_std": float(np.std(changes)),
         "collisions": collisions,
         "safety_violations": violations,
-        "success_rate": len(ok) / len(results) if results else math.nan,
+        "standard_success_rate": len(ok) / len(results) if results else math.nan,
         "position_error_m_max": float(max((r.position_error for r in ok), default=math.nan)),
         "position_error_m_max_refined": float(
             max((r.position_error for r in ok if r.refined), default=math.nan)
@@ -561,6 +561,9 @@ def run(quick: bool = False) -> dict:
             "ended_by": sorted({(r.reason or "")[:60] for _, r in sweep if not r.ok}),
         },
         "held_out": held,
+        # The comparison with the reference, at the top (issue 15's names): the held-out set,
+        # answered by the complete search /reconfigure runs.
+        **{k: held[k] for k in HELD_OUT_HEADLINE},
         "per_query": per_query,
         "database": {k: db.info()[k] for k in ("step_deg", "cell_m", "configurations")},
         "repeats": reps,
@@ -803,6 +806,18 @@ def _held_out_side(rows: list[dict[str, Any]], key: str) -> dict[str, Any]:
         "time_ms_p99": _p99(times),
         "minimized": sum(x.minimized for x in res),
     }
+
+
+HELD_OUT_HEADLINE = (
+    "success_rate",
+    "reference_success_rate",
+    "joint_change_rad_mean",
+    "reference_joint_change_rad_mean",
+    "paired_lower",
+    "paired_higher",
+    "false_none_free",
+)
+"""The held-out comparison's metrics that ``run`` also reports at the top of its ``metrics``."""
 
 
 def held_out(db, checker: C.FclChecker, n: int = 200, seed: int = 7) -> dict[str, Any]:  # type: ignore[no-untyped-def]
