@@ -638,3 +638,13 @@ def test_minimized_answers_are_closer_and_pass_every_check(db, checker, q_start,
             assert checker.is_free(b.q, obstacles, plain.safety_distance)
             _assert_transition_free(checker, robot, q_start, b, obstacles)
     assert moved > 0
+
+
+def test_without_refinement_the_answer_stays_a_database_candidate(db, checker, q_start):
+    """minimize_joint_change leaves the database's grid as the refinement does: refine=False turns both off."""
+    options = dataclasses.replace(O.OMRMOptions().complete(), refine=False)
+    assert options.minimize_joint_change
+    for target, obstacles in _scenes(db, q_start, 4, 400):
+        res = O.reconfigure(db, q_start, target, obstacles, options, checker)
+        if res.ok:
+            assert not res.minimized and not res.refined

@@ -81,6 +81,8 @@ class OMRMOptions:
             space of the tool-position task, :func:`planner.refine.minimize_joint_change`);
             the moved configuration is kept only if it passes every check an answer passes
             (position, limits, |det J|, layer (a) and FCL, cone, transition) with a lower RMSE.
+            It moves the answer off the database's grid, as the refinement does: with
+            ``refine=False`` it does not run.
         fcl_all_pairs: ask FCL about every capsule-obstacle pair of every candidate layer
             (a) does not prove colliding, not only the pairs it left open. Same answers
             (FCL's GJK distance is never below the true one, and a proved pair has

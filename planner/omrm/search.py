@@ -400,7 +400,7 @@ class _Search:
         self, q: np.ndarray, error: float, rank: int, refined: bool, via: np.ndarray | None = None
     ) -> OMRMResult:
         minimized = False
-        if self.opts.minimize_joint_change:
+        if self.opts.minimize_joint_change and self.opts.refine:
             better = self._minimize(q)
             if better is not None:
                 q, error, refined, via, minimized = better[0], better[1], True, None, True
