@@ -82,18 +82,17 @@ updates = st.one_of(
 
 
 @given(st.lists(updates, min_size=1, max_size=6), st.sets(st.sampled_from("abcde")))
-def test_folding_frames_has_the_effect_of_applying_them_in_order(seq, initial):
-    one_by_one, folded = World(), World()
+def test_applying_frames_together_has_the_effect_of_applying_them_in_order(seq, initial):
+    one_by_one, together = World(), World()
     start = tuple(sphere(i, 0.5) for i in sorted(initial))
     one_by_one.replace(start)
-    folded.replace(start)
+    together.replace(start)
     for u in seq:
         one_by_one.apply(u)
-    combined = seq[0]
-    for u in seq[1:]:
-        combined = combined.then(u)
-    folded.apply(combined)
-    assert state(folded) == state(one_by_one)
+    snap, errors = together.apply_each(seq)
+    assert errors == (None,) * len(seq) and snap is not None
+    assert state(together) == state(one_by_one)
+    assert together.version == 2  # one bump for the whole batch
 
 
 def test_concurrent_writers_never_lose_a_version():

@@ -62,35 +62,6 @@ class WorldUpdate:
     feed_stamp: float | None = None
     received: float | None = None
 
-    def then(self, newer: WorldUpdate) -> WorldUpdate:
-        """One update with the effect of ``self`` followed by ``newer`` (used to coalesce feed frames)."""
-        merged = self._then(newer)
-        times = [t for t in (self.received, newer.received) if t is not None]
-        return merged if not times else _with_received(merged, min(times))
-
-    def _then(self, newer: WorldUpdate) -> WorldUpdate:
-        stamp = newer.feed_stamp if newer.feed_stamp is not None else self.feed_stamp
-        if newer.full is not None:
-            return WorldUpdate(full=newer.full, upsert=newer.upsert, remove=newer.remove, feed_stamp=stamp)
-        new_ids = {o.id for o in newer.upsert}
-        if self.full is not None:
-            merged = {o.id: o for o in self.full if o.id not in self.remove}
-            merged.update((o.id, o) for o in self.upsert)
-            for i in newer.remove:
-                merged.pop(i, None)
-            merged.update((o.id, o) for o in newer.upsert)
-            return WorldUpdate(full=tuple(merged.values()), feed_stamp=stamp)
-        upsert = {o.id: o for o in self.upsert if o.id not in newer.remove}
-        upsert.update((o.id, o) for o in newer.upsert)
-        remove = (self.remove - new_ids) | newer.remove
-        return WorldUpdate(upsert=tuple(upsert.values()), remove=frozenset(remove), feed_stamp=stamp)
-
-
-def _with_received(u: WorldUpdate, received: float) -> WorldUpdate:
-    return WorldUpdate(
-        full=u.full, upsert=u.upsert, remove=u.remove, feed_stamp=u.feed_stamp, received=received
-    )
-
 
 def build_obstacles(specs: Iterable[Mapping]) -> tuple[Obstacle, ...]:
     """Validate every obstacle description into a planner Obstacle (all or nothing).
