@@ -1,4 +1,4 @@
-"""The server side of the obstacle feed (``/ws/obstacles``): decode, validate, coalesce, apply.
+"""The server side of the obstacle feed (``/ws/obstacles``): decode, validate, apply frame by frame.
 
 Protocol (JSON text frames):
 - client → server: ``{"stamp": s, "obstacles": [...]}`` (the full set) or

@@ -29,7 +29,7 @@ class WorldSnapshot:
     """The world at one version. ``stamp`` is the monotonic time [s] the last feed frame was
     applied (``None``: no feed frame yet); ``feed_stamp`` is that frame's own (client) stamp.
     ``received`` is the monotonic time [s] the information in this version arrived (for feed
-    frames folded together: the oldest one's arrival), the start of the decision latency."""
+    frames applied together: the oldest one's arrival), the start of the decision latency."""
 
     version: int
     obstacles: tuple[Obstacle, ...]
