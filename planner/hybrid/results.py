@@ -43,15 +43,6 @@ class Event:
         """``detail``, under the name the service's ``/ws/state`` events use."""
         return self.detail
 
-    def to_dict(self) -> dict:
-        return {
-            "kind": self.kind,
-            "t": self.t,
-            "step": self.step,
-            "detail": self.detail,
-            "time_ms": self.time_ms,
-        }
-
 
 @dataclass(frozen=True)
 class StepResult:
