@@ -39,10 +39,9 @@ db: install
 	$(VENV)/bin/hybrid-planner db build
 
 # The API on :8000 and the viewer on :8080 (HYBRID_PLANNER_* variables configure the rest).
-# A fresh machine builds the default database first, once, with a progress bar (30-60 s); the
-# service's lifespan then only loads it (a non-default HYBRID_PLANNER_DB_STEP_DEG is built there).
+# On a fresh machine the service builds the default database itself (once, cached, with a progress
+# bar) while a second process compiles the planner's kernels (server.precompile); later starts load both.
 serve: install
-	@$(VENV)/bin/hybrid-planner db info >/dev/null 2>&1 || $(VENV)/bin/hybrid-planner db build
 	$(VENV)/bin/hybrid-planner serve $(SERVE_ARGS)
 
 bench: install

@@ -20,6 +20,7 @@ from __future__ import annotations
 import gc
 import logging
 import os
+import subprocess
 import sys
 import time
 from collections.abc import Iterator
@@ -42,6 +43,7 @@ from planner import (
     scenario_names,
     warm_up_omrm,
 )
+from server import precompile
 from server.errors import TaskConflict, error_body
 from server.live.control import ControlLoop
 from server.live.driver import Driver, SimulatedArm
@@ -125,6 +127,33 @@ def cached_kernels() -> int:
     """How many compiled functions numba has in its on-disk cache (index files in :func:`kernel_cache_dir`)."""
     where = kernel_cache_dir()
     return sum(1 for _ in where.rglob("*.nbi")) if where.is_dir() else 0
+
+
+# Fewer compiled functions than this in numba's cache (the service reaches about 45; the database
+# build alone caches 8) means a first start: compile in a second process too (server.precompile).
+COLD_CACHE_BELOW = 20
+
+
+def _start_precompile(settings: Settings) -> subprocess.Popen | None:
+    """On a cold kernel cache, start :mod:`server.precompile` beside the start-up (logged); else None."""
+    cached = cached_kernels()
+    if not settings.warm_up or cached >= COLD_CACHE_BELOW:
+        return None
+    child = precompile.start(settings.robot)
+    log.info(
+        "start-up: %d compiled kernels cached: compiling in a second process too (pid %d), in reverse order",
+        cached,
+        child.pid,
+    )
+    return child
+
+
+def _stop_precompile(child: subprocess.Popen | None) -> None:
+    if child is None:
+        return
+    running = child.poll() is None
+    code = precompile.stop(child)
+    log.info("start-up: compiling process %s (exit %s)", "stopped" if running else "finished", code)
 
 
 def _load_kernels(database: ConfigurationDatabase) -> None:
@@ -283,9 +312,13 @@ def open_runtime(
         start_viewer: start viser (default: when ``settings.viewer_port`` is not 0).
     """
     robot = robot if robot is not None else load_robot(settings.robot)
-    if database is None:
-        database = _load_database(settings, robot)
-    rt = _build(settings, robot, database, start_viewer)
+    helper = _start_precompile(settings)
+    try:
+        if database is None:
+            database = _load_database(settings, robot)
+        rt = _build(settings, robot, database, start_viewer)
+    finally:
+        _stop_precompile(helper)
     switch = sys.getswitchinterval()
     if settings.gil_switch_interval_s is not None:
         sys.setswitchinterval(settings.gil_switch_interval_s)

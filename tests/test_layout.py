@@ -36,6 +36,7 @@ STAGES = (
     "server.api.schemas",
     "server.live",
     "server.viewer",
+    "server.precompile",
     "server.runtime",
     "server.deps",
     "server.api",

@@ -418,9 +418,11 @@ def test_budgets_end_the_search_with_a_reason(db, checker, q_start):
             O.OMRMOptions(**bad)  # type: ignore[arg-type]
 
 
-def test_warm_up_loads_every_kernel_a_query_can_reach():
+@pytest.mark.parametrize("reverse", [False, True])
+def test_warm_up_loads_every_kernel_a_query_can_reach(reverse):
     """In a fresh process (no kernel loaded yet), warm_up leaves none of O.KERNELS unloaded,
-    so no first query of a scene pays numba's cache load; and each listed name is a kernel."""
+    so no first query of a scene pays numba's cache load; and each listed name is a kernel.
+    In reverse order too (the second compiling process of a first start, server.precompile)."""
     import ast
     import subprocess
     import sys
@@ -431,7 +433,7 @@ def test_warm_up_loads_every_kernel_a_query_can_reach():
         "from planner.database import build_database\n"
         "db = build_database('ur5e', step_deg=12.0, cell=0.02)\n"
         "before = [m + '.' + k for m, k in O.KERNELS if getattr(importlib.import_module(m), k).signatures]\n"
-        "O.warm_up(db)\n"
+        f"O.warm_up(db, reverse={reverse})\n"
         "after = [m + '.' + k for m, k in O.KERNELS if not getattr(importlib.import_module(m), k).signatures]\n"
         "print(repr((before, after)))\n"
     )

@@ -172,18 +172,24 @@ class HybridPlanner:
         )
         self.reconfigure(q, K.tool_position(self.robot, q)[0], obstacles, check)
 
-    def warm_up(self, max_duration_s: float = 0.6) -> float:
+    def warm_up(self, max_duration_s: float = 0.6, *, reverse: bool = False) -> float:
         """Run a short plan (A*, the eq. 5 step, motion checks, OMRM) once; returns its wall time [s].
 
         Every compiled kernel a control tick can reach is loaded afterwards. Failures are
-        logged, never raised: a cold planner is slower, not wrong.
+        logged, never raised: a cold planner is slower, not wrong. ``reverse``: the same calls
+        in the opposite order (OMRM's own warm-up last and reversed), for a second process that
+        compiles into the same on-disk cache at the same time (``server.precompile``).
         """
         t0 = time.perf_counter()
         box = [make_obstacle("warm-up-box", "box", [0.45, 0.25, 0.4], size=[0.3, 0.1, 0.1])]
+        steps = [
+            lambda: omrm.warm_up(self.database, reverse=reverse),
+            lambda: self.reconfigure(WARM_UP_Q, WARM_UP_GOAL, box),
+            lambda: self.plan(WARM_UP_Q, WARM_UP_GOAL, lambda t: box, max_duration_s=max_duration_s),
+        ]
         try:
-            omrm.warm_up(self.database)
-            self.reconfigure(WARM_UP_Q, WARM_UP_GOAL, box)
-            self.plan(WARM_UP_Q, WARM_UP_GOAL, lambda t: box, max_duration_s=max_duration_s)
+            for step in reversed(steps) if reverse else steps:
+                step()
         except PlannerError as exc:  # e.g. a robot or grid this set-up does not fit
             log.info("planner warm-up skipped: %s", exc)
         return time.perf_counter() - t0

@@ -80,15 +80,28 @@ def _scene(db: CandidateSource) -> tuple[np.ndarray, np.ndarray, Any] | None:
     return None
 
 
-def warm_up(db: CandidateSource, safety_distance: float = 0.02) -> float:
-    """Call every kernel of :data:`KERNELS` once; returns the seconds it took (0 if no scene fits)."""
+def warm_up(db: CandidateSource, safety_distance: float = 0.02, *, reverse: bool = False) -> float:
+    """Call every kernel of :data:`KERNELS` once; returns the seconds it took (0 if no scene fits).
+
+    ``reverse``: take the steps in the opposite order. A second process warming up the same
+    on-disk cache in reverse (the service's first start, ``server.precompile``) compiles the
+    other half of the kernels while this one compiles the first; each loads what the other saved.
+    """
     t0 = time.perf_counter()
     scene = _scene(db)
     if scene is None:
         return 0.0
+    steps = _steps(db, safety_distance, *scene)
+    for step in reversed(steps) if reverse else steps:
+        step()
+    return time.perf_counter() - t0
+
+
+def _steps(
+    db: CandidateSource, safety_distance: float, q: np.ndarray, target: np.ndarray, cands: Any
+) -> list:
+    """The warm-up's calls, each a closure, on a box beside the arm and a capsule near the tool."""
     robot = db.robot
-    q, target, cands = scene
-    # A box beside the arm and a capsule near the tool: both kinds of bound, nothing in contact.
     tool = tool_position(robot, q)[0]
     ob = ObstacleSet.from_obstacles(
         [
@@ -101,26 +114,30 @@ def warm_up(db: CandidateSource, safety_distance: float = 0.02) -> float:
     checker = FclChecker(robot)
     d_s = float(safety_distance)
     opts = OMRMOptions(safety_distance=d_s)
-    reconfigure(db, q, target, ob, opts, checker)
-    reconfigure(
-        db, q, target, ob, OMRMOptions(safety_distance=d_s, refine=False, transition_check=False), checker
-    )
-    reconfigure_literal(db, q, target, ob, opts, checker)
-    screen = Screener(robot, cands.index, cands.joints, q, ob, d_s, 1, None)
-    while screen.next(8) >= 0:  # past the first batch: the lazy ranking's buckets
-        pass
-    key = np.linspace(1.0, 0.0, 80)  # select_next, both sizes (free_candidates takes the small one)
-    select_next(key, -math.inf, -1, 4)
-    select_next(key, -math.inf, -1, 70)
+    bare = OMRMOptions(safety_distance=d_s, refine=False, transition_check=False)
     q2 = np.clip(q + 0.1, robot.lower, robot.upper)
-    coarse_collides(robot, q, q2, ob, d_s, 4)
-    check_motion(robot, q, q2, ob, d_s, 0.01, checker)
-    clearance_state(robot, q, ob, d_s)
-    free_config(robot, q, ob, d_s, checker, all_pairs=True)
-    checker.is_free(q, ob, d_s, self_check=False, pairs=pairs_open(robot, q, ob, d_s))
-    refine_clear(robot, q2, target, ob, d_s)
-    refine_configuration(robot, q2, target)
-    flange_det(robot, q)
-    minimize_joint_change(robot, q2, q, target, ob, d_s)
-    forward(robot, q)
-    return time.perf_counter() - t0
+    key = np.linspace(1.0, 0.0, 80)  # select_next, both sizes (free_candidates takes the small one)
+
+    def screen() -> None:
+        s = Screener(robot, cands.index, cands.joints, q, ob, d_s, 1, None)
+        while s.next(8) >= 0:  # past the first batch: the lazy ranking's buckets
+            pass
+
+    return [
+        lambda: reconfigure(db, q, target, ob, opts, checker),
+        lambda: reconfigure(db, q, target, ob, bare, checker),
+        lambda: reconfigure_literal(db, q, target, ob, opts, checker),
+        screen,
+        lambda: select_next(key, -math.inf, -1, 4),
+        lambda: select_next(key, -math.inf, -1, 70),
+        lambda: coarse_collides(robot, q, q2, ob, d_s, 4),
+        lambda: check_motion(robot, q, q2, ob, d_s, 0.01, checker),
+        lambda: clearance_state(robot, q, ob, d_s),
+        lambda: free_config(robot, q, ob, d_s, checker, all_pairs=True),
+        lambda: checker.is_free(q, ob, d_s, self_check=False, pairs=pairs_open(robot, q, ob, d_s)),
+        lambda: refine_clear(robot, q2, target, ob, d_s),
+        lambda: refine_configuration(robot, q2, target),
+        lambda: flange_det(robot, q),
+        lambda: minimize_joint_change(robot, q2, q, target, ob, d_s),
+        lambda: forward(robot, q),
+    ]
