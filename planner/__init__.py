@@ -10,11 +10,13 @@ from planner.errors import (
     DatabaseError,
     DatabaseMismatch,
     FallbackFailed,
+    InObstacle,
     InvalidInput,
     InvalidObstacle,
     NoCollisionFreeCandidate,
     NoPath,
     OutsideGrid,
+    OutsideWorkspace,
     PlannerError,
     RobotModelError,
     ScenarioError,
@@ -24,7 +26,15 @@ from planner.errors import (
     UnreachableTarget,
 )
 from planner.fallback import Reconfiguration
-from planner.hybrid import Event, HybridOptions, HybridPlanner, PlanResult, Session, StepResult
+from planner.hybrid import (
+    Event,
+    HybridOptions,
+    HybridPlanner,
+    PlanResult,
+    Session,
+    StepResult,
+    workspace_grid,
+)
 from planner.kinematics import capsule_segments, jacobian, link_frames, tool_position, tool_transform
 from planner.obstacles import (
     KINDS,
@@ -50,6 +60,7 @@ __all__ = [
     "GridSpec",
     "HybridOptions",
     "HybridPlanner",
+    "InObstacle",
     "InvalidInput",
     "InvalidObstacle",
     "NoCollisionFreeCandidate",
@@ -58,6 +69,7 @@ __all__ = [
     "OMRMResult",
     "Obstacle",
     "OutsideGrid",
+    "OutsideWorkspace",
     "PathResult",
     "PlanResult",
     "PlannerError",
@@ -91,4 +103,5 @@ __all__ = [
     "tool_position",
     "tool_transform",
     "warm_up_omrm",
+    "workspace_grid",
 ]

@@ -59,7 +59,95 @@ class NoPath(PlannerError):
 
 
 class OutsideGrid(InvalidInput):
-    """A start or goal lies outside the A* grid or inside an inflated obstacle."""
+    """A start or goal A* cannot search from: the base of :class:`OutsideWorkspace` and :class:`InObstacle`.
+
+    Raised as itself only by the cell-index entry point (``planner.astar.astar``) for an index
+    outside the grid; every position [m] raises one of the two subclasses.
+    """
+
+    def body_fields(self) -> dict[str, object]:
+        """JSON-ready fields the service adds to the error body (none here)."""
+        return {}
+
+
+def _rounded(p: object) -> list[float] | None:
+    import numpy as np
+
+    return None if p is None else [round(float(v), 4) for v in np.asarray(p, dtype=float).reshape(-1)]
+
+
+class OutsideWorkspace(OutsideGrid):
+    """A start or goal position outside the planning workspace (the A* grid's box).
+
+    Attributes:
+        name: which position (``start_m``, ``goal_m``, ...).
+        point: (3,) [m] the position, base frame.
+        lower, upper: (3,) [m] the min and max corner of the workspace (max faces excluded).
+    """
+
+    def __init__(self, name: str, point: object, lower: object, upper: object, note: str = ""):
+        import numpy as np
+
+        self.name = name
+        self.point, self.lower, self.upper = (
+            np.asarray(v, dtype=float).copy() for v in (point, lower, upper)
+        )
+        axes = ", ".join(f"{a} in [{self.lower[i]:.3f}, {self.upper[i]:.3f})" for i, a in enumerate("xyz"))
+        super().__init__(f"{name} {_rounded(self.point)} m is outside the planning workspace: {axes} m{note}")
+
+    def body_fields(self) -> dict[str, object]:
+        return {
+            "point": _rounded(self.point),
+            "workspace": {"lower": _rounded(self.lower), "upper": _rounded(self.upper)},
+        }
+
+
+class InObstacle(OutsideGrid):
+    """A start or goal in an occupied cell of the A* grid (within the inflation of an obstacle).
+
+    Attributes:
+        name: which position or cell (``start_m``, ``goal_idx``, ...).
+        point: (3,) [m] the position, or None when the caller gave a cell index.
+        cell: (3,) int the occupied cell's index.
+        nearest_free: (3,) [m] centre of the nearest free cell, or None (none is free, or no metres known).
+        nearest_cell: (3,) int index of that cell, or None when the grid has no free cell.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        point: object | None,
+        cell: object,
+        nearest_cell: object | None,
+        nearest_free: object | None,
+        note: str = "",
+    ):
+        import numpy as np
+
+        self.name = name
+        self.point = None if point is None else np.asarray(point, dtype=float).copy()
+        self.cell = np.asarray(cell, dtype=np.int64).copy()
+        self.nearest_cell = None if nearest_cell is None else np.asarray(nearest_cell, dtype=np.int64).copy()
+        self.nearest_free = None if nearest_free is None else np.asarray(nearest_free, dtype=float).copy()
+        where = (
+            f"{name} {self.cell.tolist()} is an occupied cell"
+            if point is None
+            else f"{name} {_rounded(self.point)} m lies in occupied cell {self.cell.tolist()} (an inflated obstacle)"
+        )
+        if self.nearest_cell is None:
+            hint = "the grid has no free cell"
+        elif self.nearest_free is None:
+            hint = f"nearest free cell: {self.nearest_cell.tolist()}"
+        else:
+            hint = f"nearest free cell centre: {_rounded(self.nearest_free)} m"
+        super().__init__(f"{where}; {hint}{note}")
+
+    def body_fields(self) -> dict[str, object]:
+        return {
+            "point": _rounded(self.point),
+            "cell": self.cell.tolist(),
+            "nearest_free": _rounded(self.nearest_free),
+        }
 
 
 class FallbackFailed(PlannerError):

@@ -68,6 +68,8 @@ class RobotModel:
     singularity_det_min: float  # [m^3]
     max_joint_speed: float  # [rad/s]
     home_q: np.ndarray  # (n,) [rad] the start/rest pose (``home_q_deg`` in robot.yaml)
+    reach: float  # [m] largest flange distance from the shoulder joint's centre (``reach_m`` in robot.yaml)
+    workspace: np.ndarray  # (2, 3) [m] min and max corner of the box that holds every reachable tool point
     settings: dict
 
     @property
@@ -115,6 +117,7 @@ class RobotModel:
             "tool_offset": self.tool_offset,
             "mounting_plane_z": self.mounting_plane_z,
             "home_q": self.home_q.tolist(),
+            "reach_m": self.reach,
             "kinematics_hash": self.kinematics_hash,
         }
 
@@ -244,6 +247,35 @@ def _home(name: str, settings: dict, lower: np.ndarray, upper: np.ndarray) -> np
     return home
 
 
+def _workspace(
+    name: str, settings: dict, joint_origin: np.ndarray, axis0: np.ndarray, offset: float
+) -> tuple:
+    """``reach_m`` [m] of robot.yaml and the (2, 3) [m] box of every tool point above the mounting plane.
+
+    The shoulder's centre c (joint 2's origin) lies on joint 1's axis, the base z axis, and every
+    tool point is within R = reach + tool offset of it (triangle inequality), so x and y are in
+    [-R, R] and z in [mounting plane, c_z + R].
+    """
+    try:
+        reach = float(settings["reach_m"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise RobotModelError(
+            f"robot {name!r}: robot.yaml needs reach_m, the flange's largest distance from the shoulder [m]"
+        ) from exc
+    if not np.isfinite(reach) or not 0.0 < reach <= 5.0:
+        raise RobotModelError(f"robot {name!r}: reach_m must be in (0, 5] m, got {reach}")
+    base_T_shoulder = joint_origin[0] @ joint_origin[1]
+    c = base_T_shoulder[:3, 3]
+    on_axis = np.allclose(joint_origin[0][:3, :3] @ axis0, [0, 0, 1]) and np.allclose(c[:2], 0, atol=1e-9)
+    if not on_axis or not np.allclose(joint_origin[0][:2, 3], 0, atol=1e-9):
+        raise RobotModelError(
+            f"robot {name!r}: the workspace box needs joint 1 to turn about the base z axis with joint 2 on it"
+        )
+    r = reach + offset
+    z0 = float(settings.get("mounting_plane_z_m", 0.0))
+    return reach, np.array([[-r, -r, z0], [r, r, max(z0, c[2] + r)]])
+
+
 @functools.lru_cache(maxsize=16)
 def load_robot(name: str = "ur5e", tool_offset: float | None = None) -> RobotModel:
     """Load ``robots/<name>/`` into a :class:`RobotModel` (cached per name and tool offset).
@@ -275,6 +307,8 @@ def load_robot(name: str = "ur5e", tool_offset: float | None = None) -> RobotMod
     last_T_flange = fixed_T[flange_link][1]
     cap_link, cap_frame, cap_a, cap_b, cap_r = _capsules(name, urdf, fixed_T)
     plane_skip = set(settings.get("plane_check_skip", []))
+    joint_origin = np.stack([o for _, o in chain])
+    reach, workspace = _workspace(name, settings, joint_origin, axes[0], offset)
     model = RobotModel(
         name=name,
         urdf_path=urdf_path,
@@ -284,7 +318,7 @@ def load_robot(name: str = "ur5e", tool_offset: float | None = None) -> RobotMod
         velocity_limit=np.array(
             [j.limit.velocity if j.limit is not None else np.pi for j, _ in chain], dtype=float
         ),
-        joint_origin=np.stack([o for _, o in chain]),
+        joint_origin=joint_origin,
         joint_axis=axes,
         frame_names=(base, *(j.child for j, _ in chain)),
         last_T_flange=last_T_flange,
@@ -301,6 +335,8 @@ def load_robot(name: str = "ur5e", tool_offset: float | None = None) -> RobotMod
         singularity_det_min=float(settings.get("singularity_det_min_m3", 0.0)),
         max_joint_speed=float(settings.get("max_joint_speed_rad_s", 1.0)),
         home_q=_home(name, settings, lower, upper),
+        reach=reach,
+        workspace=workspace,
         settings=settings,
     )
     _freeze(*(v for v in vars(model).values() if isinstance(v, np.ndarray)))

@@ -3,7 +3,8 @@
 :class:`ServiceError` is the root of what the service itself refuses (an unknown id, a busy arm);
 the planner's own refusals are :class:`planner.PlannerError`. :data:`STATUS` maps both trees to
 HTTP statuses. Every error body is ``{"error": <class name or HTTP phrase>, "detail": <one line of
-text>}`` (:func:`error_reply`); validation errors add ``"errors"``, one entry per bad field.
+text>}`` (:func:`error_reply`); validation errors add ``"errors"``, one entry per bad field, and a
+start or goal the A* grid refuses adds where it is (:func:`error_body`).
 Unknown exceptions become a generic 500 (the traceback goes to the log, never into the body).
 """
 
@@ -24,9 +25,11 @@ from starlette.exceptions import HTTPException
 from planner import (
     DatabaseError,
     FallbackFailed,
+    InObstacle,
     InvalidInput,
     NoCollisionFreeCandidate,
     NoPath,
+    OutsideWorkspace,
     PlannerError,
     RobotModelError,
     StartInCollision,
@@ -89,6 +92,8 @@ class StartMismatch(ServiceError):
 # InvalidInput covers InvalidObstacle, OutsideGrid and ScenarioError; DatabaseError covers DatabaseMismatch.
 STATUS: tuple[tuple[type[Exception], int], ...] = (
     (UnknownScenario, 404),  # a ScenarioError (InvalidInput): requests name shipped scenarios only
+    (OutsideWorkspace, 422),  # start or goal outside the A* grid: the body adds point and workspace
+    (InObstacle, 422),  # start or goal in an inflated obstacle: the body adds point, cell and nearest_free
     (InvalidInput, 422),
     (UnreachableTarget, 422),
     (NoCollisionFreeCandidate, 409),
@@ -112,10 +117,18 @@ def status_for(exc: Exception) -> int:
 def error_body(exc: BaseException) -> dict[str, Any]:
     """The JSON error body of a planner or service exception (also sent on the WebSockets).
 
-    An exception with ``counts`` (:class:`planner.NoCollisionFreeCandidate`) adds them as ``search``.
+    An exception with ``counts`` (:class:`planner.NoCollisionFreeCandidate`) adds them as ``search``;
+    one with ``body_fields()`` (:class:`planner.OutsideWorkspace`: ``point``, ``workspace: {lower,
+    upper}``; :class:`planner.InObstacle`: ``point``, ``cell``, ``nearest_free``) adds those.
     """
     counts = getattr(exc, "counts", None)
-    return {"error": type(exc).__name__, "detail": str(exc), **({"search": counts} if counts else {})}
+    fields = exc.body_fields() if isinstance(exc, OutsideWorkspace | InObstacle) else {}
+    return {
+        "error": type(exc).__name__,
+        "detail": str(exc),
+        **({"search": counts} if counts else {}),
+        **fields,
+    }
 
 
 def validation_errors(errors: Any) -> list[dict[str, Any]]:

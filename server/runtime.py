@@ -42,6 +42,7 @@ from planner import (
     load_robot,
     scenario_names,
     warm_up_omrm,
+    workspace_grid,
 )
 from server import precompile
 from server.errors import TaskConflict, error_body
@@ -84,12 +85,9 @@ class Runtime:
         return dict(info()) if callable(info) else None
 
 
-def grid_from(settings: Settings) -> GridSpec:
-    return GridSpec(
-        origin=np.array(settings.grid_origin, dtype=float),
-        cell=settings.grid_cell_m,
-        shape=settings.grid_shape,
-    )
+def grid_from(settings: Settings, robot: RobotModel) -> GridSpec:
+    """The A* grid: ``robot``'s whole workspace at ``grid_cell_m``, or the part ``grid_origin`` and ``grid_shape`` give."""
+    return workspace_grid(robot, settings.grid_cell_m, settings.grid_origin, settings.grid_shape)
 
 
 def kernel_cache_dir() -> Path:
@@ -245,7 +243,7 @@ def _build(
     settings: Settings, robot: RobotModel, database: ConfigurationDatabase, start_viewer: bool | None
 ) -> Runtime:
     """Every part of the runtime, wired together and not yet started (the planner warmed up)."""
-    planner = HybridPlanner(robot, database, grid_from(settings))
+    planner = HybridPlanner(robot, database, grid_from(settings, robot))
     if settings.warm_up:
         _load_kernels(database)
         _warm_up(planner)

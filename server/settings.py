@@ -73,11 +73,16 @@ class Settings(BaseSettings):
     )
     db_step_deg: float = Field(default=4.0, gt=0.5, le=30.0, description="database joint grid step eta [deg]")
     db_cell_m: float = Field(default=0.01, gt=0.0, le=0.1, description="database tolerance zeta [m]")
-    grid_origin: tuple[float, float, float] = Field(
-        default=(-0.1, -0.4, 0.0), description="A* grid min corner [m], base frame (the paper's 1 m cube)"
+    grid_origin: tuple[float, float, float] | None = Field(
+        default=None,
+        description="A* grid min corner [m], base frame, with grid_shape: a grid narrower than the robot's "
+        "workspace, which it must lie inside (e.g. the paper's 1 m cube: [-0.1, -0.4, 0.0] with [50, 50, 50]); "
+        "unset: the whole workspace (GET /robot's grid)",
     )
     grid_cell_m: float = Field(default=0.02, gt=0.001, le=0.2, description="A* cell edge [m]")
-    grid_shape: tuple[int, int, int] = Field(default=(50, 50, 50), description="A* cells along x, y, z")
+    grid_shape: tuple[int, int, int] | None = Field(
+        default=None, description="A* cells along x, y, z, with grid_origin; unset: the whole workspace"
+    )
     warm_up: bool = Field(
         default=True, description="run one small plan at start-up (loads the compiled kernels before a task)"
     )
@@ -133,6 +138,15 @@ class Settings(BaseSettings):
             raise ValueError(
                 f"safety_distance_m {self.safety_distance_m:g} m is below the safety floor "
                 f"min_safety_distance_m {self.min_safety_distance_m:g} m: raise it to at least the floor"
+            )
+        return self
+
+    @model_validator(mode="after")
+    def _grid_origin_with_shape(self) -> Settings:
+        if (self.grid_origin is None) != (self.grid_shape is None):
+            raise ValueError(
+                "set both grid_origin [m] and grid_shape (cells) for a narrower A* grid, or neither for the "
+                "robot's whole workspace"
             )
         return self
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.errors import InvalidInput, OutsideGrid
+from planner.errors import InObstacle, InvalidInput, OutsideGrid, OutsideWorkspace
 
 from .checks import _occupied, _point
 from .grid import GridSpec
@@ -23,9 +23,7 @@ def _cell_index(name: str, value: object, occupied: np.ndarray) -> np.ndarray:
             f"{name} {idx.tolist()} is outside the grid; indices must be in [0, {occupied.shape})"
         )
     if occupied[tuple(idx)]:
-        near = _nearest_free_index(occupied, idx + 0.5)
-        hint = "the grid has no free cell" if near is None else f"nearest free cell: {near.tolist()}"
-        raise OutsideGrid(f"{name} cell {idx.tolist()} is occupied; {hint}")
+        raise InObstacle(name, None, idx, _nearest_free_index(occupied, idx + 0.5), None)
     return idx
 
 
@@ -57,20 +55,17 @@ def nearest_free_cell(grid: GridSpec, occupied: np.ndarray, p: np.ndarray) -> np
 
 
 def _endpoint(name: str, grid: GridSpec, occupied: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Cell index (3,) of a start or goal position, or :class:`OutsideGrid`."""
+    """Cell index (3,) of a start or goal position p (3,) [m].
+
+    Raises:
+        OutsideWorkspace: p is outside the grid (the error carries the grid's corners).
+        InObstacle: p lies in an occupied cell (the error carries the nearest free cell's centre).
+    """
+    if not bool(grid.contains(p)):
+        nx, ny, nz = grid.shape
+        raise OutsideWorkspace(name, p, grid.origin, grid.upper, f" ({nx}x{ny}x{nz} cells of {grid.cell} m)")
     idx = grid.index_of(p)
-    inside = bool(grid.contains(p))
-    if inside and not occupied[tuple(idx)]:
+    if not occupied[tuple(idx)]:
         return idx
     near = _nearest_free_index(occupied, (p - grid.origin) / grid.cell)
-    hint = (
-        "the grid has no free cell"
-        if near is None
-        else f"nearest free cell centre: {np.round(grid.center_of(near), 4).tolist()} m"
-    )
-    where = (
-        "is outside the grid"
-        if not inside
-        else f"lies in occupied cell {idx.tolist()} (an inflated obstacle)"
-    )
-    raise OutsideGrid(f"{name} {np.round(p, 4).tolist()} m {where}; {hint}; grid: {grid.describe()}")
+    raise InObstacle(name, p, idx, near, None if near is None else grid.center_of(near))

@@ -60,6 +60,36 @@ class GridSpec:
     def _key(self) -> tuple:
         return (tuple(self.origin.tolist()), self.cell, self.shape)
 
+    @classmethod
+    def covering(cls, lower: np.ndarray, upper: np.ndarray, cell: float) -> GridSpec:
+        """The smallest grid of ``cell`` [m] cells with faces on multiples of ``cell`` that holds the box.
+
+        Every point p with ``lower <= p <= upper`` (both faces included) lies in the grid; cells
+        sit on the base frame's lattice of ``cell``, so grids of one cell size share their cells.
+
+        Args:
+            lower: (3,) [m] min corner of the box, base frame.
+            upper: (3,) [m] max corner, ``upper >= lower``.
+            cell: edge length of a cubic cell [m] > 0.
+
+        Raises:
+            InvalidInput: non-finite corners, ``upper < lower``, a bad cell or more than :data:`MAX_CELLS` cells.
+        """
+        lo, hi = _points("lower", lower)[0], _points("upper", upper)[0]
+        size = float(cell)
+        if not math.isfinite(size) or size <= 0.0:
+            raise InvalidInput(f"GridSpec cell must be a finite length > 0 [m], got {cell!r}")
+        if np.any(hi < lo):
+            raise InvalidInput(f"upper {hi.tolist()} must not lie below lower {lo.tolist()} [m]")
+        i_lo = np.floor(lo / size + 1e-9).astype(np.int64)  # a corner on the lattice stays put
+        i_hi = np.floor(hi / size + 1e-9).astype(np.int64) + 1  # the max face is excluded: one cell beyond
+        nx, ny, nz = (int(n) for n in i_hi - i_lo)
+        return cls(origin=i_lo * size, cell=size, shape=(nx, ny, nz))
+
+    def holds(self, other: GridSpec, tol: float = 1e-9) -> bool:
+        """Whether ``other``'s box lies inside this grid's box (to ``tol`` [m])."""
+        return bool(np.all(other.origin >= self.origin - tol) and np.all(other.upper <= self.upper + tol))
+
     @property
     def upper(self) -> np.ndarray:
         """(3,) [m] max corner of the grid."""

@@ -113,8 +113,8 @@ def plan_path(
 
     Raises:
         InvalidInput: wrong shapes, NaN/inf, or bad spacing bounds.
-        OutsideGrid: start or goal outside the grid or in an occupied cell (the message
-            names the nearest free cell centre and the grid bounds).
+        OutsideWorkspace: start or goal outside the grid (it carries the grid's corners).
+        InObstacle: start or goal in an occupied cell (it carries the nearest free cell's centre).
         NoPath: the goal cell is not reachable through free cells.
     """
     t0 = time.perf_counter()

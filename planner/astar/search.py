@@ -171,7 +171,8 @@ def astar(occupied: np.ndarray, start_idx: np.ndarray, goal_idx: np.ndarray) -> 
 
     Raises:
         InvalidInput: a wrong shape, dtype or non-integer index.
-        OutsideGrid: start or goal outside the grid or in an occupied cell.
+        OutsideGrid: start or goal index outside the grid.
+        InObstacle: start or goal in an occupied cell (the message names the nearest free cell).
         NoPath: the goal is not reachable through free cells.
     """
     occ = _occupied(occupied)

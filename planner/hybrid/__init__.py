@@ -12,7 +12,8 @@ is never commanded (the arm holds and says why). The same loop serves the online
 (one call per control tick with the newest world) and the batch :meth:`HybridPlanner.plan`
 over a scenario.
 
-Modules, upstream first: :mod:`~planner.hybrid.options` (:class:`HybridOptions`),
+Modules, upstream first: :mod:`~planner.hybrid.workspace` (:func:`workspace_grid`, a robot's A* grid),
+:mod:`~planner.hybrid.options` (:class:`HybridOptions`),
 :mod:`~planner.hybrid.results` (the one :class:`Event` type, tick and run results),
 :mod:`~planner.hybrid.context` (:class:`PlanningContext`, what a session reads),
 :mod:`~planner.hybrid.tracking` (the eq. 5 step, bounded-speed motion, motion checks),
@@ -30,6 +31,7 @@ from .options import MODES, HybridOptions
 from .planner import HybridPlanner
 from .results import EVENT_KINDS, Event, PlanResult, StepResult
 from .session import Session
+from .workspace import workspace_grid
 
 __all__ = [
     "EVENT_KINDS",
@@ -41,4 +43,5 @@ __all__ = [
     "PlanningContext",
     "Session",
     "StepResult",
+    "workspace_grid",
 ]

@@ -21,6 +21,7 @@ from .context import PlanningContext
 from .options import HybridOptions
 from .results import PlanResult
 from .session import Session
+from .workspace import workspace_grid
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +36,8 @@ class HybridPlanner:
     Args:
         robot: the robot model.
         database: the configuration database for ``robot``.
-        grid: placement and resolution of the A* grid in the base frame.
+        grid: placement and resolution of the A* grid in the base frame (default: the robot's whole
+            workspace at 0.02 m, :func:`workspace_grid`).
         options: planner settings.
     """
 
@@ -50,7 +52,7 @@ class HybridPlanner:
             raise InvalidInput(f"database was built for robot {database.robot.name!r}, not {robot.name!r}")
         self.robot = robot
         self.database = database
-        self.grid = grid or GridSpec()
+        self.grid = grid or workspace_grid(robot)
         self.options = options or HybridOptions()
 
     # --- single queries (the service's /path and /reconfigure) -----------------------------
@@ -150,7 +152,8 @@ class HybridPlanner:
         """The A* path from ``start_q``'s (6,) [rad] tool position to ``goal`` (3,) [m] now, then the reach check.
 
         Raises:
-            OutsideGrid (also: the goal lies inside an inflated obstacle), NoPath, UnreachableTarget.
+            OutsideWorkspace (start or goal outside the grid), InObstacle (either in an inflated obstacle),
+            NoPath, UnreachableTarget.
         """
         start = K.tool_position(self.robot, start_q)[0]
         path = self.path(start, goal, obstacles, options)

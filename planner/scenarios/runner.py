@@ -9,9 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.astar import GridSpec
 from planner.database import ConfigurationDatabase, ensure_database
-from planner.hybrid import HybridOptions, HybridPlanner, PlanResult
+from planner.hybrid import HybridOptions, HybridPlanner, PlanResult, workspace_grid
 from planner.robot import load_robot
 from planner.safety.separation import params_from_robot
 from planner.scenarios.catalog import load_scenario
@@ -24,11 +23,7 @@ def planner_for(
 ) -> HybridPlanner:
     """The hybrid planner set up as the scenario says (grid placement, safety distance)."""
     robot = database.robot
-    grid = GridSpec(
-        origin=np.array(scenario.grid.origin, dtype=float),
-        cell=scenario.grid.cell,
-        shape=(scenario.grid.shape[0], scenario.grid.shape[1], scenario.grid.shape[2]),
-    )
+    grid = workspace_grid(robot, scenario.grid.cell, scenario.grid.origin, scenario.grid.shape)
     base = options or HybridOptions()
     opts = replace(
         base,

@@ -132,11 +132,20 @@ class ScenarioObstacle(_Strict):
 
 
 class GridPlacement(_Strict):
-    origin: Vec3 = Field(default_factory=lambda: [-0.1, -0.4, 0.0])
+    """The A* grid: the robot's whole workspace at ``cell`` [m], or the part ``origin`` [m] and ``shape`` give
+    (both or neither; inside the workspace, :func:`planner.hybrid.workspace_grid`)."""
+
+    origin: Vec3 | None = None
     cell: Annotated[float, Field(gt=0.001, le=0.2)] = 0.02
-    shape: Annotated[list[Annotated[int, Field(ge=2, le=400)]], Field(min_length=3, max_length=3)] = Field(
-        default_factory=lambda: [50, 50, 50]
+    shape: Annotated[list[Annotated[int, Field(ge=2, le=400)]], Field(min_length=3, max_length=3)] | None = (
+        None
     )
+
+    @model_validator(mode="after")
+    def _both_or_neither(self) -> GridPlacement:
+        if (self.origin is None) != (self.shape is None):
+            raise ValueError("give both origin [m] and shape (cells) of a narrower A* grid, or neither")
+        return self
 
 
 class Expectations(_Strict):

@@ -8,6 +8,15 @@ tool_link: tcp
 # Distance [m] of the tool centre point from the flange along the flange z axis
 # (Robotiq 2F-85-sized gripper; the URDF's tcp joint carries the same default).
 tool_offset_m: 0.17
+# Reach [m]: the largest distance of the flange centre from the shoulder joint's centre (joint 2's
+# origin, on the base axis). From the URDF's DH chain: the arm stretched out (|a2| + |a3|), the wrist
+# bent sideways, max over q5 of sqrt((|a2| + |a3| + sqrt(d5^2 + (d6 sin q5)^2))^2 + (d4 + d6 cos q5)^2)
+# = 1.3642 m (a random search over configurations finds the same), rounded up. Universal Robots'
+# data sheet quotes a reach of 1300 mm, which is not a bound on the flange centre. The tool centre point
+# is within reach_m + tool_offset_m of the shoulder (1.5076 m at most with this tool), and the A* grid
+# is by default the box around the base axis this gives, from the mounting plane up
+# (RobotModel.workspace, planner.workspace_grid).
+reach_m: 1.365
 # Mounting plane (table) height [m] in the base frame: no link may reach below it.
 mounting_plane_z_m: 0.0
 # Links that may not be checked against the mounting plane (they stand on it by construction).

@@ -2,17 +2,26 @@ import numpy as np
 from fastapi import APIRouter
 
 from planner import InvalidInput, RobotModel, link_frames, tool_transform
-from server.api.schemas import FkRequest, FkResponse, FramePose, RobotResponse, error_responses
-from server.deps import RobotDep
+from server.api.schemas import FkRequest, FkResponse, FramePose, GridPublic, RobotResponse, error_responses
+from server.deps import RobotDep, RuntimeDep
 from server.viewer.geometry import wxyz_from_matrix
 
 router = APIRouter(tags=["robot"])
 
 
 @router.get("/robot", responses=error_responses())
-def describe(robot: RobotDep) -> RobotResponse:
-    """Joints, joint limits, collision links and tool offset of the loaded robot."""
-    return RobotResponse(**robot.describe())
+def describe(rt: RuntimeDep) -> RobotResponse:
+    """Joints, joint limits, collision links, tool offset and reach of the loaded robot, and the A* grid."""
+    grid = rt.planner.grid
+    return RobotResponse(
+        **rt.robot.describe(),
+        grid=GridPublic(
+            lower=np.round(grid.origin, 9).tolist(),
+            upper=np.round(grid.upper, 9).tolist(),
+            cell=grid.cell,
+            shape=list(grid.shape),
+        ),
+    )
 
 
 @router.post("/fk", responses=error_responses(403, 413, 422))

@@ -4,9 +4,32 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from server.api.schemas.common import EXAMPLE_Q, JointVector, Strict, examples
+
+
+class GridPublic(BaseModel):
+    """The A* grid: the robot's whole workspace by default (``reach_m`` of robot.yaml), or the part the
+    settings ``grid_origin`` and ``grid_shape`` give; a start or goal outside it is 422 ``OutsideWorkspace``."""
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "lower": [-1.14, -1.14, 0.0],
+                    "upper": [1.16, 1.16, 1.32],
+                    "cell": 0.02,
+                    "shape": [115, 115, 66],
+                }
+            ]
+        }
+    )
+
+    lower: list[float] = Field(description="(3,) min corner [m], base frame (included)")
+    upper: list[float] = Field(description="(3,) max corner [m], base frame (excluded)")
+    cell: float = Field(description="edge of a cubic cell [m]")
+    shape: list[int] = Field(description="cells along x, y, z")
 
 
 class RobotResponse(BaseModel):
@@ -19,7 +42,11 @@ class RobotResponse(BaseModel):
     tool_offset: float = Field(description="tool centre point distance from the flange [m]")
     mounting_plane_z: float = Field(description="[m]")
     home_q: list[float] = Field(description="the start/rest pose [rad] (robot.yaml home_q_deg)")
+    reach_m: float = Field(
+        description="the flange's largest distance from the shoulder joint [m] (robot.yaml)"
+    )
     kinematics_hash: str
+    grid: GridPublic = Field(description="the A* grid start and goal positions must lie in")
 
 
 class FkRequest(Strict):
