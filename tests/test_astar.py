@@ -27,7 +27,7 @@ from planner.astar import (
     path_blocked,
     plan_path,
 )
-from planner.errors import InvalidInput, NoPath, OutsideGrid
+from planner.errors import InObstacle, InvalidInput, NoPath, OutsideGrid, OutsideWorkspace
 from planner.obstacles import KINDS, Obstacle, make_obstacle
 
 FAST = settings(
@@ -259,8 +259,12 @@ def test_astar_rejects_bad_cells() -> None:
     occ[2, 2, 2] = True
     with pytest.raises(OutsideGrid, match="outside"):
         astar(occ, np.array([0, 0, 6]), np.array([1, 1, 1]))
-    with pytest.raises(OutsideGrid, match=r"occupied; nearest free cell: \[(1|2|3), (1|2|3), (1|2|3)\]"):
+    with pytest.raises(
+        InObstacle, match=r"occupied cell; nearest free cell: \[(1|2|3), (1|2|3), (1|2|3)\]"
+    ) as err:
         astar(occ, np.array([1, 1, 1]), np.array([2, 2, 2]))
+    assert err.value.cell.tolist() == [2, 2, 2] and err.value.nearest_free is None  # no metres known
+    assert err.value.nearest_cell is not None and not occ[tuple(err.value.nearest_cell)]
     with pytest.raises(InvalidInput, match="start_idx"):
         astar(occ, np.array([0.5, 0, 0]), np.array([1, 1, 1]))
     with pytest.raises(InvalidInput, match="occupied"):
@@ -295,6 +299,22 @@ def test_occupancy_clearance_guarantee(scene: tuple[list[Obstacle], float]) -> N
         for t in (0.0, 0.2, 0.5, 0.77):
             pts.append(a + t * (b - a))
     assert np.all(min_distance(obstacles, np.vstack(pts)) > margin - 1e-12)
+
+
+@FAST
+@given(scenes(), st.floats(0.0, 0.4), st.sampled_from([0.01, 0.02, 0.037]))
+def test_occupancy_kernel_equals_brute_force_with_wide_margins(
+    scene: tuple[list[Obstacle], float], margin: float, cell: float
+) -> None:
+    """The column kernel (ternary and binary searches per z column) marks exactly the cells whose
+    centres the numpy distance puts within the threshold, also when the grown shape spans the grid."""
+    obstacles, _ = scene
+    grid = GridSpec(origin=SMALL.origin, cell=cell, shape=(17, 11, 29))
+    occ = occupancy(grid, obstacles, margin)
+    d = min_distance(obstacles, grid.center_of(np.argwhere(np.ones(grid.shape, dtype=bool))))
+    threshold = margin + cell * math.sqrt(3) / 2
+    clear = np.abs(d - threshold) > 1e-12  # a centre on the threshold may round either way
+    assert np.array_equal(occ.reshape(-1)[clear], (d <= threshold)[clear])
 
 
 def test_occupancy_threshold_is_the_half_diagonal() -> None:
@@ -446,18 +466,25 @@ def test_plan_path_errors_name_the_nearest_free_cell() -> None:
         return float(np.min(np.linalg.norm(BOX_GRID.center_of(free) - p, axis=1)))
 
     goal = np.array([0.05, 0.05, 0.05])
-    for start, what in (([0.21, 0.19, 0.17], "occupied cell"), ([0.61, -0.1, 0.2], "outside the grid")):
-        p = np.array(start)
-        with pytest.raises(OutsideGrid, match=what) as err:
-            plan_path(BOX_GRID, occ, p, goal)
-        msg = str(err.value)
-        assert "start_m" in msg and "x in [0.000, 0.480)" in msg
-        found = re.search(r"nearest free cell centre: \[([^\]]+)\] m", msg)
-        assert found is not None
-        c = np.array([float(v) for v in found.group(1).split(",")])
-        assert not occ[tuple(BOX_GRID.index_of(c))]
-        assert np.linalg.norm(c - p) == pytest.approx(nearest(p), abs=1e-4)
-    with pytest.raises(OutsideGrid, match="goal_m"):
+    p = np.array([0.21, 0.19, 0.17])
+    with pytest.raises(InObstacle, match="occupied cell") as err:
+        plan_path(BOX_GRID, occ, p, goal)
+    msg = str(err.value)
+    assert "start_m" in msg and err.value.name == "start_m"
+    found = re.search(r"nearest free cell centre: \[([^\]]+)\] m", msg)
+    assert found is not None
+    c = np.array([float(v) for v in found.group(1).split(",")])
+    np.testing.assert_allclose(c, err.value.nearest_free, atol=1e-4)
+    assert not occ[tuple(BOX_GRID.index_of(c))] and occ[tuple(err.value.cell)]
+    assert np.linalg.norm(c - p) == pytest.approx(nearest(p), abs=1e-4)
+    outside = np.array([0.61, -0.1, 0.2])
+    with pytest.raises(OutsideWorkspace, match="outside the planning workspace") as out:
+        plan_path(BOX_GRID, occ, outside, goal)
+    assert "start_m" in str(out.value) and "x in [0.000, 0.480)" in str(out.value)
+    np.testing.assert_allclose(out.value.lower, BOX_GRID.origin)
+    np.testing.assert_allclose(out.value.upper, BOX_GRID.upper)
+    np.testing.assert_allclose(out.value.point, outside)
+    with pytest.raises(InObstacle, match="goal_m"):
         plan_path(BOX_GRID, occ, goal, np.array([0.2, 0.2, 0.16]))
 
 

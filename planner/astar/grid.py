@@ -82,7 +82,9 @@ class GridSpec:
         if np.any(hi < lo):
             raise InvalidInput(f"upper {hi.tolist()} must not lie below lower {lo.tolist()} [m]")
         i_lo = np.floor(lo / size + 1e-9).astype(np.int64)  # a corner on the lattice stays put
+        i_lo -= np.floor((lo - i_lo * size) / size).astype(np.int64) < 0  # ... unless rounding leaves it out
         i_hi = np.floor(hi / size + 1e-9).astype(np.int64) + 1  # the max face is excluded: one cell beyond
+        i_hi += np.floor((hi - i_lo * size) / size).astype(np.int64) >= i_hi - i_lo
         nx, ny, nz = (int(n) for n in i_hi - i_lo)
         return cls(origin=i_lo * size, cell=size, shape=(nx, ny, nz))
 
