@@ -4,6 +4,14 @@ The simulation of section V: start (0.42, 0.10, 0.26) m, a 0.3 x 0.1 x 0.1 m box
 along x) between it and a goal behind and below it, plus a capsule standing for a person's
 arm over the box; obstacles inflated by 0.05 m. Coarse grid: the paper's 1 m cube of
 0.02 m cells (50^3); fine grid: 0.01 m cells (100^3).
+
+Workspace grids: the UR5e's whole workspace (``planner.workspace_grid``, the service's default
+grid: 115 x 115 x 66 cells of 0.02 m) and the same box at 0.01 m (229 x 229 x 131), with the same
+scene plus a standing person (a capsule grown by 0.05 m as well). Queries go between random
+reachable tool points (FK of seeded random configurations, above the mounting plane, in free
+cells), interleaved: each query a new pair. ``workspace_ms_*`` is a whole ``/path`` query
+(occupancy build + ``plan_path``), ``workspace_search_ms_*`` the ``plan_path`` alone and
+``workspace_occupancy_ms_median`` the build alone; ``_001`` names the 0.01 m grid.
 """
 
 from __future__ import annotations
@@ -13,7 +21,10 @@ import time
 import numpy as np
 
 from planner.astar import GridSpec, astar, astar_reference, occupancy, plan_path
+from planner.hybrid import workspace_grid
+from planner.kinematics import tool_position
 from planner.obstacles import Obstacle, make_obstacle
+from planner.robot import load_robot
 
 START_M = np.array([0.42, 0.10, 0.26])
 GOAL_M = np.array([0.42, 0.40, 0.22])
@@ -29,6 +40,45 @@ def scene() -> list[Obstacle]:
             "arm", "capsule", (0.42, 0.25, 0.42), orientation=(s45, 0.0, s45, 0.0), radius=0.04, length=0.3
         ),
     ]
+
+
+def _person() -> Obstacle:
+    return make_obstacle("person", "capsule", (0.3, -0.6, 0.8), radius=0.15, length=0.9, role="person")
+
+
+def _random_pairs(grid: GridSpec, occ: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
+    """(n, 2, 3) [m] start and goal pairs: reachable tool points in free cells of ``grid``."""
+    robot = load_robot("ur5e")
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(robot.lower, robot.upper, (20 * n, 6))
+    p = tool_position(robot, q)
+    p = p[(p[:, 2] > robot.mounting_plane_z + 0.05) & grid.contains(p)]
+    p = p[~occ[tuple(grid.index_of(p).T)]]
+    return p[: 2 * n].reshape(n, 2, 3)
+
+
+def _workspace_times(grid: GridSpec, runs: int) -> dict[str, float]:
+    """Whole queries, occupancy builds and searches [ms] between random pairs on ``grid``."""
+    obstacles = [*scene(), _person()]
+    occ = occupancy(grid, obstacles, INFLATION_M)
+    pairs = _random_pairs(grid, occ, runs)
+    plan_path(grid, occ, pairs[0, 0], pairs[0, 1])  # warm-up
+    total, build, search = (np.empty(len(pairs)) for _ in range(3))
+    for i, (a, b) in enumerate(pairs):
+        t0 = time.perf_counter()
+        occ_i = occupancy(grid, obstacles, INFLATION_M)
+        t1 = time.perf_counter()
+        plan_path(grid, occ_i, a, b)
+        t2 = time.perf_counter()
+        total[i], build[i], search[i] = (t2 - t0) * 1e3, (t1 - t0) * 1e3, (t2 - t1) * 1e3
+    return {
+        "ms_median": float(np.median(total)),
+        "ms_p99": float(np.percentile(total, 99)),
+        "search_ms_median": float(np.median(search)),
+        "search_ms_p99": float(np.percentile(search, 99)),
+        "occupancy_ms_median": float(np.median(build)),
+        "cells": float(np.prod(grid.shape)),
+    }
 
 
 def _times_ms(fn, runs: int) -> np.ndarray:  # type: ignore[no-untyped-def]
@@ -77,6 +127,9 @@ def run(quick: bool = False) -> dict:
         return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
 
     ref_median = float(np.median(ref_ms))
+    robot = load_robot("ur5e")
+    workspace = _workspace_times(workspace_grid(robot), max(20, 200 // div))
+    workspace_001 = _workspace_times(workspace_grid(robot, 0.01), max(10, 100 // div))
     return {
         "suite": "astar",
         "metrics": {
@@ -91,6 +144,8 @@ def run(quick: bool = False) -> dict:
             "path_length_m": result.length_m,
             "reference_cost_matches": bool(abs(cells_length(path) - cells_length(ref_path)) < 1e-9),
             "expanded": result.expanded,
+            **{f"workspace_{k}": v for k, v in workspace.items()},
+            **{f"workspace_001_{k}": v for k, v in workspace_001.items()},
         },
     }
 

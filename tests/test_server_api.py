@@ -76,7 +76,8 @@ def test_health_reports_the_swapped_in_database(client):
 
 def test_robot_describes_the_model(client, ur5e):
     body = client.get("/robot").json()
-    assert body == ur5e.describe()
+    grid = body.pop("grid")  # the planner's A* grid beside the model (test_server_planning checks it)
+    assert body == ur5e.describe() and set(grid) == {"lower", "upper", "cell", "shape"}
     assert len(body["joints"]) == 6 and body["tool_offset"] == pytest.approx(0.17)
 
 
@@ -251,6 +252,26 @@ def test_a_failed_put_leaves_the_world_unchanged(client):
 )
 def test_planner_errors_map_to_statuses(exc, status):
     assert errors.status_for(exc("x")) == status
+
+
+def test_endpoint_errors_map_to_422_with_where_they_are():
+    out = planner.OutsideWorkspace("goal_m", [2.0, 0.0, 0.1], [-1.0, -1.0, 0.0], [1.0, 1.0, 1.0])
+    inside = planner.InObstacle("start_m", [0.1, 0.2, 0.3], [5, 6, 7], [5, 6, 9], [0.11, 0.13, 0.19])
+    assert errors.status_for(out) == errors.status_for(inside) == 422
+    assert errors.error_body(out) == {
+        "error": "OutsideWorkspace",
+        "detail": str(out),
+        "point": [2.0, 0.0, 0.1],
+        "workspace": {"lower": [-1.0, -1.0, 0.0], "upper": [1.0, 1.0, 1.0]},
+    }
+    assert errors.error_body(inside) == {
+        "error": "InObstacle",
+        "detail": str(inside),
+        "point": [0.1, 0.2, 0.3],
+        "cell": [5, 6, 7],
+        "nearest_free": [0.11, 0.13, 0.19],
+    }
+    assert "nearest free cell centre: [0.11, 0.13, 0.19] m" in str(inside)
 
 
 def _failing(exc: Exception):

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from server_fixtures import PAPER_START_Q, make_client
 
-from planner import tool_position
+from planner import InvalidInput, tool_position
+from server.settings import Settings
 
 GOAL = [0.45, 0.25, 0.25]
 BOX = {"id": "box", "kind": "box", "position": [0.45, 0.25, 0.4], "size": [0.3, 0.1, 0.1]}  # paper-sim-1
@@ -76,9 +77,9 @@ def test_path_uses_the_live_world_and_request_obstacles_do_not_change_it(client)
 
 def test_path_errors(client):
     r = client.post("/path", json={"start": [0.42, 0.1, 0.5], "goal": [1.5, 0.0, 0.0]})
-    assert "outside the grid" in error(r, 422, "OutsideGrid")
+    assert "outside the planning workspace" in error(r, 422, "OutsideWorkspace")
     r = client.post("/path", json={"start": [0.42, 0.1, 0.5], "goal": [0.45, 0.25, 0.44], "obstacles": [BOX]})
-    assert "inflated obstacle" in error(r, 422, "OutsideGrid")  # an occupied goal
+    assert "inflated obstacle" in error(r, 422, "InObstacle")  # an occupied goal
     walls = walls_around(GOAL)
     body = {
         "start": [0.42, 0.1, 0.6],
@@ -191,7 +192,7 @@ def test_plan_subsamples_long_trajectories_and_defaults_to_the_arm(client):
 
 def test_plan_errors(client):
     r = client.post("/plan", json={"goal": [0.45, 0.25, 0.4], "q_start": PAPER_START_Q, "obstacles": [BOX]})
-    assert "inflated obstacle" in error(r, 422, "OutsideGrid")  # the goal is occupied
+    assert "inflated obstacle" in error(r, 422, "InObstacle")  # the goal is occupied
     walls = walls_around(GOAL)
     r = client.post(
         "/plan", json={"goal": GOAL, "q_start": PAPER_START_Q, "obstacles": walls, "safety_distance": 0}
@@ -200,7 +201,7 @@ def test_plan_errors(client):
     r = client.post("/plan", json={"goal": [0.0, 0.0, 0.95], "q_start": PAPER_START_Q})
     assert "out of the robot's reach" in error(r, 422, "UnreachableTarget")
     r = client.post("/plan", json={"goal": [1.5, 0.0, 0.3], "q_start": PAPER_START_Q})
-    assert "outside the grid" in error(r, 422, "OutsideGrid")
+    assert "outside the planning workspace" in error(r, 422, "OutsideWorkspace")
     near_arm = {"id": "person", "kind": "capsule", "position": [0.42, 0.1, 0.3], "radius": 0.1, "length": 0.3}
     r = client.post("/plan", json={"goal": GOAL, "q_start": PAPER_START_Q, "obstacles": [near_arm]})
     assert "collides" in error(r, 409, "StartInCollision")
@@ -208,3 +209,81 @@ def test_plan_errors(client):
     assert r.status_code == 422
     r = client.post("/plan", json={"goal": GOAL, "q_start": [0.0] * 7})
     assert r.status_code == 422
+
+
+# --- the A* grid: the robot's whole workspace --------------------------------------------------
+
+# The usual UR home pose (tool towards -x, at (-0.49, -0.13, 0.32) m): outside the paper's 1 m cube.
+UR_HOME_Q = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]
+WORKSPACE = {"lower": [-1.14, -1.14, 0.0], "upper": [1.16, 1.16, 1.32]}
+
+
+def test_plan_from_the_ur_home_pose_reaches_a_goal_across_the_base(client):
+    """Issue 16: this request was 422 OutsideGrid ("start_m [-0.492, -0.1335, 0.3178] m is outside the grid")."""
+    home = tool_position(client.app.state.runtime.robot, np.array(UR_HOME_Q))[0]
+    assert not in_the_paper_cube(home)
+    r = client.post("/plan", json={"q_start": UR_HOME_Q, "goal": [0.5, 0.5, 0.4]})
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert out["reached_goal"] and out["final_state"] == "goal_reached"
+    assert np.linalg.norm(np.array(out["tool"][-1]) - [0.5, 0.5, 0.4]) < 1e-3
+    np.testing.assert_allclose(out["tool"][0], home, atol=1e-9)  # from where the old grid did not reach
+
+
+def in_the_paper_cube(p: np.ndarray) -> bool:
+    """Whether the paper's old 1 m cube held ``p`` (x in [-0.1, 0.9), y in [-0.4, 0.6), z in [0, 1))."""
+    return bool(np.all(p >= [-0.1, -0.4, 0.0]) and np.all(p < [0.9, 0.6, 1.0]))
+
+
+def test_outside_the_workspace_and_in_an_obstacle_have_their_own_bodies(client):
+    r = client.post("/path", json={"start": [0.42, 0.1, 0.5], "goal": [1.5, 0.0, 0.3]})
+    assert r.status_code == 422
+    body = r.json()
+    assert body["error"] == "OutsideWorkspace" and body["point"] == [1.5, 0.0, 0.3]
+    assert body["workspace"] == WORKSPACE and "nearest_free" not in body
+    assert "x in [-1.140, 1.160)" in body["detail"]
+    r = client.post("/path", json={"start": [0.45, 0.25, 0.43], "goal": [0.42, 0.1, 0.6], "obstacles": [BOX]})
+    body = r.json()
+    assert r.status_code == 422 and body["error"] == "InObstacle", body
+    assert body["point"] == [0.45, 0.25, 0.43] and "workspace" not in body
+    near = np.array(body["nearest_free"])
+    # the nearest free cell centre keeps the inflation (0.07 m) from the box, and is close: the box's top
+    # face is 0.05 m above the centre, so a free cell is within 0.05 + 0.07 + one cell diagonal
+    c, h = np.array(BOX["position"]), np.array(BOX["size"]) / 2
+    assert np.linalg.norm(np.maximum(np.abs(near - c) - h, 0.0)) > 0.07
+    assert np.linalg.norm(near - [0.45, 0.25, 0.43]) < 0.05 + 0.07 + 0.035
+    free = client.post("/path", json={"start": near.tolist(), "goal": [0.42, 0.1, 0.6], "obstacles": [BOX]})
+    assert free.status_code == 200, free.text  # the nearest free cell is a start A* accepts
+    r = client.post("/plan", json={"q_start": PAPER_START_Q, "goal": [0.45, 0.25, 0.42], "obstacles": [BOX]})
+    assert r.json()["error"] == "InObstacle" and r.json()["cell"] and r.json()["nearest_free"]
+
+
+def test_robot_reports_the_grid(client):
+    robot = client.get("/robot").json()
+    assert robot["grid"] == {**WORKSPACE, "cell": 0.02, "shape": [115, 115, 66]}
+    assert robot["reach_m"] == 0.97
+
+
+def test_settings_narrow_the_grid_inside_the_workspace():
+    with make_client(grid_origin=(-0.1, -0.4, 0.0), grid_shape=(50, 50, 50)) as narrow:
+        grid = narrow.get("/robot").json()["grid"]
+        assert grid == {
+            "lower": [-0.1, -0.4, 0.0],
+            "upper": [0.9, 0.6, 1.0],
+            "cell": 0.02,
+            "shape": [50, 50, 50],
+        }
+        r = narrow.post("/plan", json={"q_start": UR_HOME_Q, "goal": [0.5, 0.5, 0.4]})
+        assert r.json()["error"] == "OutsideWorkspace" and r.json()["workspace"] == {
+            "lower": [-0.1, -0.4, 0.0],
+            "upper": [0.9, 0.6, 1.0],
+        }
+    with make_client(grid_cell_m=0.05) as coarse:
+        assert coarse.get("/robot").json()["grid"]["shape"] == [46, 46, 27]
+    with (
+        pytest.raises(InvalidInput, match="beyond ur5e's workspace grid"),
+        make_client(grid_origin=(0.5, 0.0, 0.0), grid_shape=(50, 10, 10)),
+    ):
+        pass
+    with pytest.raises(ValueError, match="both grid_origin"):
+        Settings(grid_origin=(0.0, 0.0, 0.0))

@@ -103,8 +103,8 @@ def test_unknown_task_is_404(client):
         ({"goal": GOAL, "safety_distance": 0.8}, 422, "ValidationError"),
         ({"goal": GOAL, "max_tool_speed": 0}, 422, "ValidationError"),
         ({"goal": GOAL, "q_start": [7.0, *PAPER_START_Q[1:]]}, 422, "InvalidInput"),
-        ({"goal": [1.5, 0.0, 0.3]}, 422, "OutsideGrid"),
-        ({"goal": [0.45, 0.25, 0.42]}, 422, "OutsideGrid"),  # inside the inflated box
+        ({"goal": [1.5, 0.0, 0.3]}, 422, "OutsideWorkspace"),
+        ({"goal": [0.45, 0.25, 0.42]}, 422, "InObstacle"),  # inside the inflated box
         ({"goal": [0.0, 0.0, 0.95], "q_start": PAPER_START_Q}, 422, "UnreachableTarget"),
         ({"goal": GOAL, "q_start": PAPER_START_Q, "extra": 1}, 422, "ValidationError"),
     ],

@@ -54,6 +54,13 @@ def nearest_free_cell(grid: GridSpec, occupied: np.ndarray, p: np.ndarray) -> np
     return None if near is None else grid.center_of(near)
 
 
+def _check_inside(name: str, grid: GridSpec, p: np.ndarray) -> None:
+    """Raise :class:`OutsideWorkspace` (with the grid's corners) when p (3,) [m] is outside the grid."""
+    if not bool(grid.contains(p)):
+        nx, ny, nz = grid.shape
+        raise OutsideWorkspace(name, p, grid.origin, grid.upper, f" ({nx}x{ny}x{nz} cells of {grid.cell} m)")
+
+
 def _endpoint(name: str, grid: GridSpec, occupied: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Cell index (3,) of a start or goal position p (3,) [m].
 
@@ -61,9 +68,7 @@ def _endpoint(name: str, grid: GridSpec, occupied: np.ndarray, p: np.ndarray) ->
         OutsideWorkspace: p is outside the grid (the error carries the grid's corners).
         InObstacle: p lies in an occupied cell (the error carries the nearest free cell's centre).
     """
-    if not bool(grid.contains(p)):
-        nx, ny, nz = grid.shape
-        raise OutsideWorkspace(name, p, grid.origin, grid.upper, f" ({nx}x{ny}x{nz} cells of {grid.cell} m)")
+    _check_inside(name, grid, p)
     idx = grid.index_of(p)
     if not occupied[tuple(idx)]:
         return idx

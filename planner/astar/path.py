@@ -11,7 +11,7 @@ import numpy as np
 from planner.errors import InvalidInput
 
 from .checks import _occupied, _point
-from .endpoints import _endpoint
+from .endpoints import _check_inside, _endpoint
 from .grid import GridSpec, _grid
 from .search import _search
 from .segments import SEGMENT_EPS
@@ -113,7 +113,7 @@ def plan_path(
 
     Raises:
         InvalidInput: wrong shapes, NaN/inf, or bad spacing bounds.
-        OutsideWorkspace: start or goal outside the grid (it carries the grid's corners).
+        OutsideWorkspace: start or goal outside the grid (it carries the grid's corners), checked first.
         InObstacle: start or goal in an occupied cell (it carries the nearest free cell's centre).
         NoPath: the goal cell is not reachable through free cells.
     """
@@ -121,6 +121,8 @@ def plan_path(
     occ = _occupied(occupied, _grid(grid).shape)
     start, goal = _point("start_m", start_m), _point("goal_m", goal_m)
     lower, upper = _spacing_bounds(grid, delta_lower, delta_upper)
+    _check_inside("start_m", grid, start)  # a request outside the grid before a cell in an obstacle
+    _check_inside("goal_m", grid, goal)
     s = _endpoint("start_m", grid, occ, start)
     g = _endpoint("goal_m", grid, occ, goal)
     cells, expanded = _search(occ, s, g)

@@ -10,11 +10,11 @@ router = APIRouter(tags=["robot"])
 
 
 @router.get("/robot", responses=error_responses())
-def describe(rt: RuntimeDep) -> RobotResponse:
+def describe(robot: RobotDep, rt: RuntimeDep) -> RobotResponse:
     """Joints, joint limits, collision links, tool offset and reach of the loaded robot, and the A* grid."""
     grid = rt.planner.grid
     return RobotResponse(
-        **rt.robot.describe(),
+        **robot.describe(),
         grid=GridPublic(
             lower=np.round(grid.origin, 9).tolist(),
             upper=np.round(grid.upper, 9).tolist(),
