@@ -49,6 +49,7 @@ def test_robot_health_fk_and_stats(service):
     robot = c.robot()
     assert robot["name"] == "ur5e" and len(robot["joints"]) == 6
     np.testing.assert_allclose(robot["home_q"], HOME_Q)
+    assert robot["grid"]["shape"] == [115, 115, 66] and robot["grid"]["cell"] == 0.02  # the whole workspace
     health = c.health()
     assert health["status"] == "ok" and health["robot"] == "ur5e" and health["viewer_port"] is None
     fk = c.fk(robot["home_q"])

@@ -21,6 +21,15 @@ class Health(TypedDict):
     viewer_port: int | None
 
 
+class Grid(TypedDict):
+    """The A* grid [m]: ``lower`` included, ``upper`` excluded."""
+
+    lower: list[float]
+    upper: list[float]
+    cell: float
+    shape: list[int]
+
+
 class Robot(TypedDict):
     name: str
     joints: list[str]
@@ -31,7 +40,9 @@ class Robot(TypedDict):
     tool_offset: float
     mounting_plane_z: float
     home_q: list[float]
+    reach_m: float
     kinematics_hash: str
+    grid: Grid
 
 
 class Fk(TypedDict):
