@@ -244,6 +244,30 @@ def test_unreachable_goal_is_found_from_the_smaller_region() -> None:
         astar(occ, np.array([1, 1, 1]), np.array([32, 32, 32]))  # without the flood: the whole grid
 
 
+@pytest.mark.parametrize("limit", [0, 10**9])
+def test_reused_and_fresh_search_arrays_give_optimal_paths(
+    monkeypatch: pytest.MonkeyPatch, limit: int
+) -> None:
+    """The thread's search arrays are reused across grids of other sizes (limit 10**9) or made anew
+    (limit 0); either way every search is optimal or a correct NoPath, with and without the flood."""
+    monkeypatch.setattr(astar_search, "SCRATCH_MAX_CELLS", limit)
+    rng = np.random.default_rng(11)
+    for shape in [(12, 9, 7), (5, 5, 5), (20, 3, 11), (12, 9, 7)]:
+        for flood in (0, 10**9):
+            occ = rng.random(shape) < 0.35
+            free = np.argwhere(~occ)
+            s, g = (tuple(int(v) for v in free[i]) for i in rng.choice(len(free), 2, replace=False))
+            expected = dijkstra_cost(occ, s, g)
+            with flood_after(flood):
+                if math.isinf(expected):
+                    with pytest.raises(NoPath):
+                        astar(occ, np.array(s), np.array(g))
+                else:
+                    path = astar(occ, np.array(s), np.array(g))
+                    check_cell_path(path, occ, s, g)
+                    assert cells_cost(path) == pytest.approx(expected, abs=1e-9)
+
+
 @pytest.mark.parametrize("flood", [0, 5, 10**9])
 def test_goal_at_the_end_of_a_tunnel(flood: int) -> None:
     occ = np.ones((30, 5, 5), dtype=bool)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import threading
 
 import numpy as np
 from numba import njit
@@ -15,6 +16,11 @@ from .endpoints import _cell_index
 
 # A* expansions before a flood of the goal's region starts alongside (see _astar_kernel).
 FLOOD_AFTER = 4096
+# Grids up to this many cells reuse one set of search arrays per thread (~25 bytes a cell: 22 MB for
+# the whole-workspace grid at 0.02 m) instead of allocating them per search (~0.5 ms there);
+# larger grids allocate per search.
+SCRATCH_MAX_CELLS = 2_000_000
+_SCRATCH = threading.local()
 
 _OFFSETS = np.array(
     [
@@ -31,8 +37,12 @@ _COSTS = np.sqrt((_OFFSETS**2).sum(axis=1)).astype(np.float64)  # (26,) 1, √2,
 
 
 @njit(cache=True)
-def _astar_kernel(occ, start, goal, offsets, costs, flood_after):  # type: ignore[no-untyped-def]
+def _astar_kernel(occ, start, goal, offsets, costs, flood_after, state, g, parent, seen, queue, fresh):  # type: ignore[no-untyped-def]
     """A* on a C-contiguous bool grid.
+
+    ``state``, ``seen`` (>= n,) uint8 and ``g`` float64, ``parent``, ``queue`` (>= n,) int64 are
+    scratch of at least n = nx·ny·nz entries; ``fresh``: state and seen are zero already (new
+    arrays, whose pages the system zeroes only where they are touched), else they are cleared.
 
     After ``flood_after`` expansions, every further expansion also takes one step of a
     breadth-first flood of the goal's free region. The flood stops when it meets a cell A*
@@ -47,9 +57,8 @@ def _astar_kernel(occ, start, goal, offsets, costs, flood_after):  # type: ignor
     n = nx * ny * nz
     nyz = ny * nz
     flat = occ.reshape(n)
-    state = np.zeros(n, np.uint8)  # 0 unseen, 1 open, 2 closed
-    g = np.empty(n, np.float64)
-    parent = np.empty(n, np.int64)
+    if not fresh:
+        state[:n] = 0  # 0 unseen, 1 open, 2 closed
     gx, gy, gz = goal[0], goal[1], goal[2]
     s = (start[0] * ny + start[1]) * nz + start[2]
     t = (gx * ny + gy) * nz + gz
@@ -60,9 +69,7 @@ def _astar_kernel(occ, start, goal, offsets, costs, flood_after):  # type: ignor
     heap = [(h0, h0, s)]  # (f, h, cell): ties go to the smaller h, i.e. the deeper cell
     expanded = 0
     found = False
-    seen = np.zeros(0, np.uint8)  # the flood from the goal, allocated when it starts
-    queue = np.zeros(0, np.int64)
-    head = tail = 0
+    head = tail = 0  # the flood from the goal: seen and queue, cleared when it starts
     flooding = True
     while len(heap) > 0:
         _, _, u = heapq.heappop(heap)
@@ -95,8 +102,8 @@ def _astar_kernel(occ, start, goal, offsets, costs, flood_after):  # type: ignor
                 heapq.heappush(heap, (ng + hv, hv, v))
         if flooding and expanded > flood_after:
             if tail == 0:
-                seen = np.zeros(n, np.uint8)
-                queue = np.empty(n, np.int64)
+                if not fresh:
+                    seen[:n] = 0
                 seen[t] = 1
                 queue[0] = t
                 tail = 1
@@ -139,8 +146,32 @@ def _astar_kernel(occ, start, goal, offsets, costs, flood_after):  # type: ignor
     return path, expanded, -1
 
 
+def _scratch(n: int) -> tuple[tuple[np.ndarray, ...], bool]:
+    """(state, g, parent, seen, queue) of at least ``n`` entries, and whether they are new: this
+    thread's own up to :data:`SCRATCH_MAX_CELLS` cells, else new ones."""
+    if n > SCRATCH_MAX_CELLS:
+        return _new_scratch(n), True
+    buf = getattr(_SCRATCH, "buf", None)
+    if buf is None or len(buf[0]) < n:
+        buf = _SCRATCH.buf = _new_scratch(n)
+    return buf, False
+
+
+def _new_scratch(n: int) -> tuple[np.ndarray, ...]:
+    return (
+        np.zeros(n, np.uint8),
+        np.empty(n, np.float64),
+        np.empty(n, np.int64),
+        np.zeros(n, np.uint8),
+        np.empty(n, np.int64),
+    )
+
+
 def _search(occupied: np.ndarray, s: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, int]:
-    path, expanded, goal_region = _astar_kernel(occupied, s, g, _OFFSETS, _COSTS, FLOOD_AFTER)
+    (state, cost, parent, seen, queue), fresh = _scratch(occupied.size)
+    path, expanded, goal_region = _astar_kernel(
+        occupied, s, g, _OFFSETS, _COSTS, FLOOD_AFTER, state, cost, parent, seen, queue, fresh
+    )
     if len(path) == 0:
         region = (
             f"the goal's free region has only {goal_region} cell{'s' * (goal_region != 1)}"
