@@ -16,10 +16,10 @@ from .endpoints import _cell_index
 
 # A* expansions before a flood of the goal's region starts alongside (see _astar_kernel).
 FLOOD_AFTER = 4096
-# Grids up to this many cells reuse one set of search arrays per thread (~25 bytes a cell: 22 MB for
-# the whole-workspace grid at 0.02 m) instead of allocating them per search (~0.5 ms there);
-# larger grids allocate per search.
-SCRATCH_MAX_CELLS = 2_000_000
+# Grids up to this many cells reuse one set of search arrays per thread (26 bytes a cell: 23 MB for
+# the UR5e's whole-workspace grid at 0.02 m, 54 MB for the UR10e's) instead of allocating them per
+# search (~0.5 ms there); larger grids (0.01 m) allocate per search.
+SCRATCH_MAX_CELLS = 2_500_000
 _SCRATCH = threading.local()
 
 _OFFSETS = np.array(
