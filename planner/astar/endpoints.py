@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from planner.errors import InObstacle, InvalidInput, OutsideGrid, OutsideWorkspace
 
@@ -27,25 +28,45 @@ def _cell_index(name: str, value: object, occupied: np.ndarray) -> np.ndarray:
     return idx
 
 
+@njit(cache=True)
+def _nearest_free_kernel(occ, u, i0):  # type: ignore[no-untyped-def]
+    """Index (3,) int64 of the free cell of ``occ`` (nx, ny, nz) bool whose centre (i + 0.5) is nearest
+    to ``u`` (3,) [cells], ties to the smallest index; (-1, -1, -1) when none is free.
+
+    Searches cube shells of growing Chebyshev radius r about ``i0`` (3,), the cell of u clipped to the
+    grid: a centre on shell r is at least r - 1/2 from u, so once a free centre nearer than r + 1/2
+    is known no later shell can hold a nearer one. Cost: the cells within the answer's distance.
+    """
+    nx, ny, nz = occ.shape
+    best = np.full(3, -1, np.int64)
+    best_d2 = np.inf
+    r_max = max(i0[0], nx - 1 - i0[0], i0[1], ny - 1 - i0[1], i0[2], nz - 1 - i0[2])
+    for r in range(r_max + 1):
+        for i in range(max(i0[0] - r, 0), min(i0[0] + r, nx - 1) + 1):
+            dx = i + 0.5 - u[0]
+            for j in range(max(i0[1] - r, 0), min(i0[1] + r, ny - 1) + 1):
+                dy = j + 0.5 - u[1]
+                face = abs(i - i0[0]) == r or abs(j - i0[1]) == r
+                step = 1 if face or r == 0 else 2 * r  # inside the shell's x-y faces: only k = i0 -/+ r
+                for k in range(i0[2] - r, i0[2] + r + 1, step):
+                    if k < 0 or k >= nz or occ[i, j, k]:
+                        continue
+                    dz = k + 0.5 - u[2]
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if d2 < best_d2 or (d2 == best_d2 and (i, j, k) < (best[0], best[1], best[2])):
+                        best_d2 = d2
+                        best[0], best[1], best[2] = i, j, k
+        if best_d2 < (r + 0.5) ** 2:
+            break
+    return best
+
+
 def _nearest_free_index(occupied: np.ndarray, u: np.ndarray) -> np.ndarray | None:
     """Free cell whose centre is nearest to ``u`` (3,) in continuous index units (centre = i + 0.5)."""
-    free = ~occupied
     shape = np.asarray(occupied.shape)
     i0 = np.clip(np.floor(u).astype(np.int64), 0, shape - 1)
-    r = 1
-    while True:  # grow a cube about i0 until it holds a free cell
-        lo, hi = np.maximum(i0 - r, 0), np.minimum(i0 + r + 1, shape)
-        found = np.argwhere(free[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]) + lo
-        if len(found) or (np.all(lo == 0) and np.all(hi == shape)):
-            break
-        r *= 2
-    if not len(found):
-        return None
-    d = float(np.min(np.linalg.norm(found + 0.5 - u, axis=1)))  # every nearer centre is within d
-    lo = np.clip(np.floor(u - d - 0.5).astype(np.int64) - 1, 0, shape)
-    hi = np.clip(np.ceil(u + d - 0.5).astype(np.int64) + 2, 0, shape)
-    cand = np.vstack([found, np.argwhere(free[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]) + lo])
-    return cand[int(np.argmin(np.linalg.norm(cand + 0.5 - u, axis=1)))]
+    found = _nearest_free_kernel(np.ascontiguousarray(occupied), np.asarray(u, dtype=np.float64), i0)
+    return None if found[0] < 0 else found
 
 
 def nearest_free_cell(grid: GridSpec, occupied: np.ndarray, p: np.ndarray) -> np.ndarray | None:
