@@ -45,11 +45,11 @@ def test_start_and_stop_buttons_run_a_task_to_the_gizmo_with_the_sliders_safety_
 
 
 def test_a_refused_start_is_shown_as_an_event(rt):
-    rt.viewer.set_goal([1.5, 0.0, 0.3])  # outside the A* grid
+    rt.viewer.set_goal([1.5, 0.0, 0.3])  # outside the A* grid (the workspace)
     rt.viewer.request_start_task()
     assert rt.tasks.active is None
     last = rt.state.snapshot().events[-1]
-    assert last.kind == "task_error" and "outside the grid" in last.message
+    assert last.kind == "task_error" and "outside the planning workspace" in last.message
 
 
 def test_the_scenario_picker_replays_its_obstacles_and_moves_the_goal(rt):
