@@ -186,3 +186,32 @@ def test_outside_workspace_and_in_obstacle_are_told_apart() -> None:
     best = np.min(np.linalg.norm(free - [0.45, 0.25, 0.44], axis=1))
     assert np.linalg.norm(near - [0.45, 0.25, 0.44]) == pytest.approx(best, abs=1e-4)
     assert "lies in occupied cell" in str(inside.value) and "nearest free cell centre" in str(inside.value)
+
+
+def test_planner_warm_up_loads_the_grid_kernels() -> None:
+    """In a fresh process, HybridPlanner.warm_up loads the occupancy, A* and nearest-free-cell kernels
+    (a tick whose tool is in an inflated cell reaches the last), so no control tick compiles them."""
+    import ast
+    import subprocess
+    import sys
+
+    kernels = [
+        ("planner.astar.occupancy", "_mark_kernel"),
+        ("planner.astar.search", "_astar_kernel"),
+        ("planner.astar.endpoints", "_nearest_free_kernel"),
+    ]
+    code = (
+        "import importlib\n"
+        "from planner import HybridPlanner, build_database\n"
+        "db = build_database('ur5e', step_deg=12.0, cell=0.02)\n"
+        f"names = {kernels!r}\n"
+        "loaded = lambda: [k for m, k in names if getattr(importlib.import_module(m), k).signatures]\n"
+        "before = loaded()\n"
+        "HybridPlanner(db.robot, db).warm_up()\n"
+        "print(repr((before, loaded())))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=600, check=True
+    )
+    before, after = ast.literal_eval(out.stdout.strip().splitlines()[-1])
+    assert before == [] and after == [k for _, k in kernels]

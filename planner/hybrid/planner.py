@@ -189,6 +189,10 @@ class HybridPlanner:
             lambda: omrm.warm_up(self.database, reverse=reverse),
             lambda: self.reconfigure(WARM_UP_Q, WARM_UP_GOAL, box),
             lambda: self.plan(WARM_UP_Q, WARM_UP_GOAL, lambda t: box, max_duration_s=max_duration_s),
+            # a tick whose tool point is in an inflated cell starts A* from the nearest free cell
+            lambda: astar.nearest_free_cell(
+                self.grid, np.zeros(self.grid.shape, dtype=bool), self.grid.origin
+            ),
         ]
         try:
             for step in reversed(steps) if reverse else steps:
