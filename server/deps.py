@@ -22,6 +22,7 @@ from starlette.requests import HTTPConnection
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from planner import RobotModel
+from server.controller.remote import RemoteControl, RemoteReplay, RemoteTasks, RemoteWorld
 from server.live.control import ControlLoop
 from server.live.replay import ScenarioReplay
 from server.live.tasks import TaskManager
@@ -55,28 +56,28 @@ async def get_robot(rt: RuntimeDep) -> RobotModel:
     return rt.robot
 
 
-async def get_tasks(rt: RuntimeDep) -> TaskManager:
+async def get_tasks(rt: RuntimeDep) -> TaskManager | RemoteTasks:
     return rt.tasks
 
 
-async def get_replay(rt: RuntimeDep) -> ScenarioReplay:
+async def get_replay(rt: RuntimeDep) -> ScenarioReplay | RemoteReplay:
     return rt.replay
 
 
-async def get_control(rt: RuntimeDep) -> ControlLoop:
+async def get_control(rt: RuntimeDep) -> ControlLoop | RemoteControl:
     return rt.control
 
 
-async def get_world(rt: RuntimeDep) -> World:
+async def get_world(rt: RuntimeDep) -> World | RemoteWorld:
     return rt.world
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 RobotDep = Annotated[RobotModel, Depends(get_robot)]
-TasksDep = Annotated[TaskManager, Depends(get_tasks)]
-ReplayDep = Annotated[ScenarioReplay, Depends(get_replay)]
-ControlDep = Annotated[ControlLoop, Depends(get_control)]
-WorldDep = Annotated[World, Depends(get_world)]
+TasksDep = Annotated[TaskManager | RemoteTasks, Depends(get_tasks)]
+ReplayDep = Annotated[ScenarioReplay | RemoteReplay, Depends(get_replay)]
+ControlDep = Annotated[ControlLoop | RemoteControl, Depends(get_control)]
+WorldDep = Annotated[World | RemoteWorld, Depends(get_world)]
 
 
 def _supplied_token(conn: HTTPConnection) -> str:

@@ -85,6 +85,18 @@ class StartMismatch(ServiceError):
         )
 
 
+class ControllerUnavailable(ServiceError):
+    """The controller process is gone or does not answer (HTTP 503): nothing reaches the arm now."""
+
+
+class RemoteError(ServiceError):
+    """An error the controller process answered with: its HTTP status and body, passed on as they are."""
+
+    def __init__(self, status: int, body: dict[str, Any]):
+        super().__init__(str(body.get("detail", "")))
+        self.status, self.body = int(status), dict(body)
+
+
 # Checked in order: the first class the exception is an instance of decides.
 # InvalidInput covers InvalidObstacle, OutsideGrid and ScenarioError; DatabaseError covers DatabaseMismatch.
 STATUS: tuple[tuple[type[Exception], int], ...] = (
@@ -101,11 +113,14 @@ STATUS: tuple[tuple[type[Exception], int], ...] = (
     (UnknownTask, 404),
     (TaskConflict, 409),
     (StartMismatch, 409),
+    (ControllerUnavailable, 503),
 )
 
 
 def status_for(exc: Exception) -> int:
     """HTTP status of a planner or service exception (500 for one not in :data:`STATUS`)."""
+    if isinstance(exc, RemoteError):
+        return exc.status
     return next((code for cls, code in STATUS if isinstance(exc, cls)), 500)
 
 
@@ -114,6 +129,8 @@ def error_body(exc: BaseException) -> dict[str, Any]:
 
     An exception with ``counts`` (:class:`planner.NoCollisionFreeCandidate`) adds them as ``search``.
     """
+    if isinstance(exc, RemoteError):
+        return dict(exc.body)
     counts = getattr(exc, "counts", None)
     return {"error": type(exc).__name__, "detail": str(exc), **({"search": counts} if counts else {})}
 

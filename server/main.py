@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 
@@ -13,6 +14,7 @@ from planner import ConfigurationDatabase, RobotModel
 from server import errors
 from server.api.middleware import BodySizeLimit, OriginCheck
 from server.api.routes import api_router, pages, unknown
+from server.controller.link import heartbeat
 from server.deps import SelectSubprotocol, redact_tokens_in_logs
 from server.runtime import Runtime, open_runtime
 from server.settings import Settings
@@ -48,9 +50,14 @@ def create_app(
         redact_tokens_in_logs()  # the server's logging is configured by now
         with open_runtime(settings, robot=robot, database=database, start_viewer=start_viewer) as rt:
             app.state.runtime = rt
+            beat = None if rt.controller is None else asyncio.create_task(heartbeat(rt.controller))
             if on_ready is not None:
                 on_ready(rt)
-            yield
+            try:
+                yield
+            finally:
+                if beat is not None:
+                    beat.cancel()
         app.state.runtime = None
 
     # /docs and /redoc: server.api.routes.pages, with their assets from a package (no CDN)

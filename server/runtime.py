@@ -20,14 +20,17 @@ from __future__ import annotations
 import gc
 import logging
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -44,6 +47,15 @@ from planner import (
     warm_up_omrm,
 )
 from server import precompile
+from server.controller.link import ControllerLink
+from server.controller.remote import (
+    RemoteControl,
+    RemoteOperator,
+    RemoteReplay,
+    RemoteState,
+    RemoteTasks,
+    RemoteWorld,
+)
 from server.errors import TaskConflict, error_body
 from server.live.control import ControlLoop
 from server.live.driver import Driver, SimulatedArm
@@ -67,16 +79,18 @@ class Runtime:
     robot: RobotModel
     database: ConfigurationDatabase
     planner: HybridPlanner
-    world: World
-    state: RobotState
-    operator: OperatorInputs
-    driver: Driver
-    control: ControlLoop
-    tasks: TaskManager
-    replay: ScenarioReplay
+    world: World | RemoteWorld
+    state: RobotState | RemoteState
+    operator: OperatorInputs | RemoteOperator
+    driver: Driver | None  # None: the driver is the controller process's
+    control: ControlLoop | RemoteControl
+    tasks: TaskManager | RemoteTasks
+    replay: ScenarioReplay | RemoteReplay
     viewer: Viewer | None
     planning_pool: ThreadPoolExecutor  # settings.planning_workers threads: /path, /reconfigure
     batch_pool: ThreadPoolExecutor  # settings.batch_workers threads: /plan (see routes/planning.py)
+    controller: ControllerLink | None = None  # settings.controller == "process"
+    scratch: Path | None = None  # a temporary copy of an in-memory database for the controller
 
     def database_summary(self) -> dict | None:
         """The database's ``info()`` (header and sizes), or ``None`` when none is loaded."""
@@ -128,6 +142,8 @@ def cached_kernels() -> int:
     where = kernel_cache_dir()
     return sum(1 for _ in where.rglob("*.nbi")) if where.is_dir() else 0
 
+
+CONTROLLER_START_TIMEOUT_S = 300.0  # it loads the database and the kernels the start-up has just cached
 
 # Fewer compiled functions than this in numba's cache (the service reaches about 45; the database
 # build alone caches 8) means a first start: compile in a second process too (server.precompile).
@@ -241,14 +257,8 @@ def _viewer(
     )
 
 
-def _build(
-    settings: Settings, robot: RobotModel, database: ConfigurationDatabase, start_viewer: bool | None
-) -> Runtime:
-    """Every part of the runtime, wired together and not yet started (the planner warmed up)."""
-    planner = HybridPlanner(robot, database, grid_from(settings))
-    if settings.warm_up:
-        _load_kernels(database)
-        _warm_up(planner)
+def _live_inline(settings: Settings, robot: RobotModel, planner: HybridPlanner) -> dict[str, Any]:
+    """The live parts as threads of this process (``settings.controller == "inline"``)."""
     world = World()
     state = RobotState(robot)
     operator = OperatorInputs(settings.safety_distance_m)
@@ -265,27 +275,77 @@ def _build(
         planner, control, driver, state, world, operator, min_safety_distance_m=settings.min_safety_distance_m
     )
     replay = ScenarioReplay(world, max_frame_bytes=settings.ws_max_frame_bytes)
+    return {
+        "world": world,
+        "state": state,
+        "operator": operator,
+        "driver": driver,
+        "control": control,
+        "tasks": tasks,
+        "replay": replay,
+    }
+
+
+def _live_process(settings: Settings, database: ConfigurationDatabase, grid: GridSpec) -> dict[str, Any]:
+    """The live parts in the controller process, and their stand-ins here (``settings.controller == "process"``).
+
+    The controller maps the database's file; an in-memory database is written to a temporary
+    one first (``scratch``, removed with the runtime).
+    """
+    scratch = None
+    path = database.path
+    if path is None:
+        scratch = Path(tempfile.mkdtemp(prefix="hybrid-planner-"))
+        path = database.save(scratch / "database.hpdb")
+    log.info("start-up: controller process: starting (control loop, task, driver, live world)…")
+    t0 = time.perf_counter()
+    link = ControllerLink(settings, str(path), grid)
+    try:
+        ready = link.start(CONTROLLER_START_TIMEOUT_S)
+    except Exception:
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
+        raise
+    log.info(
+        "start-up: controller process %d ready in %.2f s (%s)",
+        ready.pid,
+        time.perf_counter() - t0,
+        ready.priority,
+    )
+    return {
+        "world": RemoteWorld(link),
+        "state": RemoteState(link),
+        "operator": RemoteOperator(link),
+        "driver": None,
+        "control": RemoteControl(link, settings.control_rate_hz),
+        "tasks": RemoteTasks(link, settings.min_safety_distance_m),
+        "replay": RemoteReplay(link),
+        "controller": link,
+        "scratch": scratch,
+    }
+
+
+def _build(
+    settings: Settings, robot: RobotModel, database: ConfigurationDatabase, start_viewer: bool | None
+) -> Runtime:
+    """Every part of the runtime, wired together and not yet started (the planner warmed up)."""
+    grid = grid_from(settings)
+    planner = HybridPlanner(robot, database, grid)
+    if settings.warm_up:
+        _load_kernels(database)
+        _warm_up(planner)
+    if settings.controller == "process":
+        live = _live_process(settings, database, grid)
+    else:
+        live = _live_inline(settings, robot, planner)
     with_viewer = start_viewer if start_viewer is not None else settings.viewer_port != 0
-    viewer = _viewer(settings, robot, world, state, operator) if with_viewer else None
+    viewer = _viewer(settings, robot, live["world"], live["state"], live["operator"]) if with_viewer else None
     pool = PacedThreadPool(
         settings.planning_workers, duty=settings.planning_duty, thread_name_prefix="planning"
     )
     batch = ThreadPoolExecutor(settings.batch_workers, thread_name_prefix="batch-plan")
     rt = Runtime(
-        settings,
-        robot,
-        database,
-        planner,
-        world,
-        state,
-        operator,
-        driver,
-        control,
-        tasks,
-        replay,
-        viewer,
-        planning_pool=pool,
-        batch_pool=batch,
+        settings, robot, database, planner, viewer=viewer, planning_pool=pool, batch_pool=batch, **live
     )
     if viewer is not None:
         _wire_viewer(viewer, rt)
@@ -337,11 +397,16 @@ def open_runtime(
         sys.setswitchinterval(switch)
         if rt.viewer is not None:
             rt.viewer.stop()
-        rt.replay.stop()
-        rt.tasks.close()
-        rt.control.stop()
+        if rt.controller is not None:
+            rt.controller.stop()  # its replay and task stop, the arm halts, the process exits
+        else:
+            rt.replay.stop()
+            rt.tasks.close()
+            rt.control.stop()
         for p in (rt.planning_pool, rt.batch_pool):
             p.shutdown(wait=False, cancel_futures=True)  # a plan in progress ends on its own
+        if rt.scratch is not None:
+            shutil.rmtree(rt.scratch, ignore_errors=True)
 
 
 def warm_caches(settings: Settings | None = None) -> None:

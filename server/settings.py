@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ipaddress
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -33,6 +34,24 @@ class Settings(BaseSettings):
     )
     stale_after_ms: float = Field(
         default=200.0, gt=0, description="obstacle feed older than this is stale [ms]"
+    )
+    controller: Literal["process", "inline"] = Field(
+        default="process",
+        description="where the control loop, task, driver and live world run: a process of their own "
+        "(process) or threads of the API process (inline: tests, debugging)",
+    )
+    api_stale_after_ms: float = Field(
+        default=500.0,
+        gt=0,
+        le=10_000,
+        description="the controller process holds the arm when the API process has been silent this long [ms]",
+    )
+    controller_nice: int = Field(
+        default=-10,
+        ge=-20,
+        le=19,
+        description="niceness the controller process asks for (lower: more CPU when the cores are contended; "
+        "needs the privilege, else it says so in /health)",
     )
     max_body_bytes: int = Field(default=1 << 20, gt=0, description="largest HTTP request body [bytes]")
     ws_max_frame_bytes: int = Field(default=64 << 10, gt=0, description="largest feed frame accepted [bytes]")

@@ -118,10 +118,10 @@ def test_docs_assets_are_served_by_the_service(http: httpx.Client):
 
 def test_routes_document_only_the_errors_they_can_give(http: httpx.Client):
     doc = http.get("/openapi.json").json()
-    assert _documented(doc, "GET", "/health") == {200, 500}
+    assert _documented(doc, "GET", "/health") == {200, 500, 503}  # 503: the controller process is gone
     assert _documented(doc, "GET", "/robot") == {200, 500}
-    assert _documented(doc, "POST", "/tasks") == {201, 403, 409, 413, 422, 500}  # no token: no 401
-    assert _documented(doc, "GET", "/tasks/{task_id}") == {200, 404, 500}  # a str id cannot be a 422
+    assert _documented(doc, "POST", "/tasks") == {201, 403, 409, 413, 422, 500, 503}  # no token: no 401
+    assert _documented(doc, "GET", "/tasks/{task_id}") == {200, 404, 500, 503}  # a str id cannot be a 422
     assert _documented(doc, "POST", "/fk") == {200, 403, 413, 422, 500}  # OMRM's 409 is not /fk's
     assert 409 in _documented(doc, "POST", "/reconfigure") and 404 not in _documented(
         doc, "POST", "/reconfigure"

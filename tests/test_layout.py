@@ -35,6 +35,7 @@ STAGES = (
     "server.errors",
     "server.api.schemas",
     "server.live",
+    "server.controller",
     "server.viewer",
     "server.precompile",
     "server.runtime",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import json
 
 import numpy as np
@@ -64,6 +66,7 @@ def test_health(client):
         "feed_age_s": None,
         "feed_stale": False,
         "viewer_port": None,
+        "controller": {"mode": "inline", "pid": os.getpid(), "priority": "the API process's", "api_link": None},
     }
 
 

@@ -113,6 +113,7 @@ class ControlLoop:
         # Serialises reading/halting/commanding the arm between the loop and the feed watchdog.
         self._drive_lock = threading.Lock()
         self._halt_untold: str | None = None  # a watchdog halt the controller has not been told of
+        self._link_down: str | None = None  # why the command link is down (hold_for_link), or None
         self._thread: threading.Thread | None = None
         self._watchdog: threading.Thread | None = None
         self._unsubscribe: Any = None
@@ -170,7 +171,7 @@ class ControlLoop:
                     self.state.record("feed_ok", "obstacle feed back")
         controller = self._controller
         self._tell_halt(controller, now)
-        if controller is None or stale:
+        if controller is None or stale or self._link_down is not None:
             return
         try:
             p0 = time.perf_counter()
@@ -194,7 +195,7 @@ class ControlLoop:
     def _command(self, target: np.ndarray, now: float) -> bool:
         """Send ``target`` unless the feed is (or has just turned) stale at ``now`` [s]; True: sent."""
         with self._drive_lock:
-            if not self._stale:
+            if not self._stale and self._link_down is None:
                 age = self.world.snapshot().feed_age(now)
                 if age is None or age <= self.stale_after_s:
                     self.driver.command(target)
@@ -223,6 +224,30 @@ class ControlLoop:
         idle = f"{silent}: feed stale (no task is running; a task would hold until fresh data)"
         self.state.record("feed_stale", reason if self._controller is not None else idle)
         self._halt_untold = reason
+
+    def hold_for_link(self, reason: str | None) -> None:
+        """Hold the arm while the link the commands come over is down (``reason``); ``None``: it is back.
+
+        The controller process calls it when the API process has been silent too long (a hung or
+        dead API must not leave a task driving the arm). Like a stale feed: the arm halts at
+        once, the task is told (``on_halt``: it holds and re-plans from the arm when released).
+        """
+        with self._drive_lock:
+            if reason is not None and self._link_down is None:
+                self._link_down = reason
+                self.driver.halt()
+                self.state.set_q(self.driver.read())
+                task = "arm halted" if self._controller is not None else "no task is running"
+                self.state.record("api_stale", f"{reason}: {task}")
+                self._halt_untold = reason
+            elif reason is None and self._link_down is not None:
+                self._link_down = None
+                self.state.record("api_ok", "API process link back")
+        self._wake.set()
+
+    @property
+    def link_down(self) -> str | None:
+        return self._link_down
 
     def _watch(self) -> None:
         """The feed watchdog: halt at the stale deadline, whatever the loop's thread is doing."""

@@ -41,7 +41,7 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 from planner import PlannerError
 from server.api.schemas import FeedAck, FeedFrame
 from server.errors import error_body, summary, validation_errors
-from server.live.world import World, WorldSnapshot, WorldUpdate, build_obstacles
+from server.live.world import WorldSnapshot, WorldUpdate, WorldView, build_obstacles
 
 YIELD_EVERY_S = 0.002  # longest a feed connection's reader runs without letting the event loop go [s]
 MAX_PENDING_FRAMES = 64  # decoded frames a feed connection holds before its reader waits for the writer
@@ -159,7 +159,7 @@ def answers(
     return out
 
 
-async def run_feed(ws: WebSocket, world: World, *, max_frame_bytes: int) -> None:
+async def run_feed(ws: WebSocket, world: WorldView, *, max_frame_bytes: int) -> None:
     """Serve one accepted feed connection until the client leaves."""
     pending = PendingFrames()
     send_lock = asyncio.Lock()
@@ -201,7 +201,7 @@ async def run_feed(ws: WebSocket, world: World, *, max_frame_bytes: int) -> None
     reader = asyncio.create_task(read())
     try:
         while (frames := await pending.take()) is not None:
-            snap, errors = world.apply_each([update for update, _ in frames])
+            snap, errors = await world.apply_each_async([update for update, _ in frames])
             for body in answers(frames, snap, errors):
                 await send(body)
     except (WebSocketDisconnect, RuntimeError):

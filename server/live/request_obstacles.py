@@ -13,13 +13,13 @@ from collections.abc import Iterable
 
 from planner import Obstacle
 from server.api.schemas import ObstacleIn
-from server.live.world import World, build_obstacles
+from server.live.world import WorldView, build_obstacles
 
 OBSTACLE_CACHE_SIZE = 64
 
 
 def request_world(
-    obstacles: Iterable[ObstacleIn] | None, world: World
+    obstacles: Iterable[ObstacleIn] | None, world: WorldView
 ) -> tuple[tuple[Obstacle, ...], int | None]:
     """The obstacles a request plans against and the live world version (``None``: the request's own).
 

@@ -16,6 +16,7 @@ import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 from planner import InvalidObstacle, Obstacle, PlannerError, obstacle_from_dict
 from server.errors import UnknownObstacle
@@ -78,6 +79,16 @@ def _check_unique(ids: Iterable[str]) -> None:
     dup = sorted(i for i, n in Counter(ids).items() if n > 1)
     if dup:
         raise InvalidObstacle(f"obstacle ids must be unique; repeated: {dup}")
+
+
+class WorldView(Protocol):
+    """What a reader of the world needs: a :class:`World` here, or the controller process's (``server.controller``)."""
+
+    def snapshot(self) -> WorldSnapshot: ...
+
+    async def apply_each_async(
+        self, updates: Sequence[WorldUpdate]
+    ) -> tuple[WorldSnapshot | None, tuple[PlannerError | None, ...]]: ...
 
 
 class World:
@@ -166,6 +177,12 @@ class World:
                 accepted.append(update)
             snap = self._swap_locked(current, accepted) if accepted else None
         return (None if snap is None else self._notify(snap)), tuple(errors)
+
+    async def apply_each_async(
+        self, updates: Sequence[WorldUpdate]
+    ) -> tuple[WorldSnapshot | None, tuple[PlannerError | None, ...]]:
+        """:meth:`apply_each`, awaitable like the controller process's world (the feed awaits either)."""
+        return self.apply_each(updates)
 
     def _merged(self, current: Mapping[str, Obstacle], update: WorldUpdate) -> dict[str, Obstacle]:
         """The obstacles by id after ``update`` on ``current`` (neither is changed).

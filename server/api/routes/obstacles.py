@@ -22,14 +22,14 @@ def get_obstacles(world: WorldDep) -> WorldPublic:
     return world_public(world.snapshot())
 
 
-@router.put("", dependencies=[Authorized], responses=error_responses(401, 403, 413, 422))
+@router.put("", dependencies=[Authorized], responses=error_responses(401, 403, 413, 422, 503))
 def put_obstacles(body: ObstaclesPut, world: WorldDep) -> WorldPublic:
     """Replace the whole world (all or nothing); bumps the version."""
     obstacles = build_obstacles(o.model_dump() for o in body.obstacles)
     return world_public(world.replace(obstacles))
 
 
-@router.delete("/{obstacle_id}", dependencies=[Authorized], responses=error_responses(401, 403, 404))
+@router.delete("/{obstacle_id}", dependencies=[Authorized], responses=error_responses(401, 403, 404, 503))
 def delete_obstacle(obstacle_id: str, world: WorldDep) -> WorldPublic:
     """Remove one obstacle; 404 (listing the known ids) when there is none with that id."""
     return world_public(world.remove(obstacle_id))

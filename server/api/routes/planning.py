@@ -40,10 +40,11 @@ from server.api.schemas import (
     TimingSummary,
     error_responses,
 )
+from server.controller.remote import RemoteState
 from server.deps import RuntimeDep
 from server.live.request_obstacles import request_world
 from server.live.state import RobotState
-from server.live.world import World
+from server.live.world import WorldView
 from server.settings import Settings
 
 router = APIRouter(tags=["planning"], responses=error_responses(403, 409, 413, 422))
@@ -73,7 +74,7 @@ async def plan_path(body: PathRequest, rt: RuntimeDep) -> Response:
     return await offload(rt.planning_pool, partial(_path, body, rt.planner, rt.world))
 
 
-def _path(body: PathRequest, planner: HybridPlanner, world: World) -> Response:
+def _path(body: PathRequest, planner: HybridPlanner, world: WorldView) -> Response:
     obstacles, version = request_world(body.obstacles, world)
     options = planner.options.with_request(
         safety_distance=body.safety_distance,
@@ -109,7 +110,7 @@ async def reconfigure(body: ReconfigureRequest, rt: RuntimeDep) -> Response:
 
 
 def _reconfigure(
-    body: ReconfigureRequest, planner: HybridPlanner, world: World, budget_ms: float
+    body: ReconfigureRequest, planner: HybridPlanner, world: WorldView, budget_ms: float
 ) -> Response:
     q = planner.check_joint_limits(body.q)
     obstacles, version = request_world(body.obstacles, world)
@@ -171,7 +172,11 @@ async def plan(body: PlanRequest, rt: RuntimeDep) -> Response:
 
 
 def _plan(
-    body: PlanRequest, planner: HybridPlanner, world: World, state: RobotState, settings: Settings
+    body: PlanRequest,
+    planner: HybridPlanner,
+    world: WorldView,
+    state: RobotState | RemoteState,
+    settings: Settings,
 ) -> Response:
     if body.q_start is not None:
         q0 = planner.check_joint_limits(body.q_start, "q_start")

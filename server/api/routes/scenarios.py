@@ -31,12 +31,12 @@ def scenarios() -> list[ScenarioPublic]:
     return out
 
 
-@router.get("/replay", responses=error_responses())
+@router.get("/replay", responses=error_responses(503))
 def replay_status(replay: ReplayDep) -> ReplayPublic:
     return ReplayPublic(**replay.status())
 
 
-@router.post("/replay", dependencies=[Authorized], responses=error_responses(401, 403, 404, 413, 422))
+@router.post("/replay", dependencies=[Authorized], responses=error_responses(401, 403, 404, 413, 422, 503))
 def start_replay(body: ReplayRequest, replay: ReplayDep) -> ReplayPublic:
     """Replay a shipped scenario's obstacles into the world through the feed's ingestion path.
 
@@ -49,7 +49,7 @@ def start_replay(body: ReplayRequest, replay: ReplayDep) -> ReplayPublic:
     return ReplayPublic(**replay.status())
 
 
-@router.delete("/replay", dependencies=[Authorized], responses=error_responses(401, 403))
+@router.delete("/replay", dependencies=[Authorized], responses=error_responses(401, 403, 503))
 def stop_replay(replay: ReplayDep) -> ReplayPublic:
     replay.stop()
     return ReplayPublic(**replay.status())

@@ -14,7 +14,7 @@ router = APIRouter(prefix="/tasks", tags=["tasks"])
     "",
     dependencies=[Authorized],
     status_code=status.HTTP_201_CREATED,
-    responses=error_responses(401, 403, 409, 413, 422),
+    responses=error_responses(401, 403, 409, 413, 422, 503),
 )
 def start_task(body: TaskCreate, tasks: TasksDep, response: Response) -> TaskPublic:
     """Start executing: the control loop steps the hybrid planner against the live world at the control rate.
@@ -35,19 +35,19 @@ def start_task(body: TaskCreate, tasks: TasksDep, response: Response) -> TaskPub
     return TaskPublic(**task.public())
 
 
-@router.get("", responses=error_responses())
+@router.get("", responses=error_responses(503))
 def list_tasks(tasks: TasksDep) -> list[TaskPublic]:
     """The most recent tasks, oldest first (the last one may be active)."""
     return [TaskPublic(**t.public()) for t in tasks.list()]
 
 
-@router.get("/{task_id}", responses=error_responses(404))
+@router.get("/{task_id}", responses=error_responses(404, 503))
 def get_task(task_id: str, tasks: TasksDep) -> TaskPublic:
     """State, progress, timings and events of a task; 404 for an unknown id."""
     return TaskPublic(**tasks.get(task_id).public())
 
 
-@router.delete("/{task_id}", dependencies=[Authorized], responses=error_responses(401, 403, 404))
+@router.delete("/{task_id}", dependencies=[Authorized], responses=error_responses(401, 403, 404, 503))
 def stop_task(task_id: str, tasks: TasksDep) -> TaskPublic:
     """Stop a task: the arm halts and holds where it is. An ended task is returned unchanged."""
     return TaskPublic(**tasks.stop(task_id).public())

@@ -34,7 +34,14 @@ from server.api.schemas.planning import (
     ReconfigureResponse,
     TimingSummary,
 )
-from server.api.schemas.robot import FkRequest, FkResponse, FramePose, HealthResponse, RobotResponse
+from server.api.schemas.robot import (
+    ControllerHealth,
+    FkRequest,
+    FkResponse,
+    FramePose,
+    HealthResponse,
+    RobotResponse,
+)
 from server.api.schemas.stream import StateMessage, StateTask, TaskStateName, TimingsPublic
 from server.api.schemas.tasks import (
     ControlStats,
@@ -68,6 +75,7 @@ __all__ = [
     "BoxIn",
     "CapsuleIn",
     "ControlStats",
+    "ControllerHealth",
     "Coord",
     "CylinderIn",
     "ErrorBody",

@@ -97,6 +97,7 @@ ERROR_TEXT: dict[int, str] = {
     413: "request body over the limit",
     422: "invalid input: the field and the allowed range",
     500: "internal error (never with a stack trace)",
+    503: "the controller process is not running: nothing reaches the arm",
 }
 
 

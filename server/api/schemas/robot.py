@@ -52,3 +52,15 @@ class HealthResponse(BaseModel):
     feed_age_s: float | None
     feed_stale: bool
     viewer_port: int | None = Field(description="port of the 3D viewer; null when it is off")
+    controller: ControllerHealth
+
+
+class ControllerHealth(BaseModel):
+    """Where the control loop runs and how it is (``HYBRID_PLANNER_CONTROLLER``)."""
+
+    mode: Literal["process", "inline"]
+    pid: int = Field(description="the process that runs the control loop")
+    priority: str = Field(description="the scheduling priority it runs at, or why it could not raise it")
+    api_link: str | None = Field(
+        description="why the controller holds the arm for a silent API process; null while the link is fine"
+    )

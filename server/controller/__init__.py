@@ -1,0 +1,1 @@
+"""The controller process (control loop, task, driver, live world) and the API process's link to it."""
