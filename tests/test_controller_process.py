@@ -8,6 +8,7 @@ holds the arm, a killed API leaves no controller behind, a killed controller tur
 from __future__ import annotations
 
 import asyncio
+import itertools
 import json
 import os
 import signal
@@ -85,7 +86,9 @@ def test_the_control_loop_runs_in_another_process_that_health_reports(srv: Serve
 
 def test_errors_of_the_controller_keep_their_status_and_body(srv: ServerThread) -> None:
     r = httpx.get(f"{srv.url}/tasks/nope")
-    assert r.status_code == 404 and r.json()["error"] == "UnknownTask" and "no task 'nope'" in r.json()["detail"]
+    assert (
+        r.status_code == 404 and r.json()["error"] == "UnknownTask" and "no task 'nope'" in r.json()["detail"]
+    )
     r = httpx.delete(f"{srv.url}/obstacles/ghost")
     assert r.status_code == 404 and r.json()["error"] == "UnknownObstacle"
     r = httpx.post(f"{srv.url}/tasks", json={"goal": GOAL, "safety_distance": 0.001})
@@ -124,7 +127,7 @@ def test_a_stale_feed_holds_the_arm_within_stale_after_across_the_boundary(srv: 
         return t_last, await w
 
     t_last, samples = asyncio.run(both())
-    moved = [t for (_, a), (t, b) in zip(samples, samples[1:], strict=False) if not np.array_equal(a, b)]
+    moved = [t for (_, a), (t, b) in itertools.pairwise(samples) if not np.array_equal(a, b)]
     assert moved and moved[0] < t_last, "the task moved the arm while the feed ran"
     stopped_ms = (moved[-1] - t_last) * 1e3
     # stale_after, a control period, a /ws/state period and the publication's period
@@ -156,7 +159,11 @@ def test_bad_frames_change_nothing_across_the_boundary(srv: ServerThread) -> Non
     answers = asyncio.run(feed())
     assert "version" in answers[0] and "version" in answers[3]
     # the last is refused by the controller's world (its limit), with the controller's own error
-    assert [answers[i].get("error") for i in (1, 2, 4)] == ["ValidationError", "ValidationError", "InvalidObstacle"]
+    assert [answers[i].get("error") for i in (1, 2, 4)] == [
+        "ValidationError",
+        "ValidationError",
+        "InvalidObstacle",
+    ]
     assert answers[4]["stamp"] == 5.0 and "at most 64" in answers[4]["detail"]
     world = httpx.get(f"{srv.url}/obstacles").json()
     assert world["version"] == answers[3]["version"] and len(world["obstacles"]) == 51

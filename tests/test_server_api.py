@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import os
-
 import json
+import os
 
 import numpy as np
 import pytest
@@ -66,7 +65,12 @@ def test_health(client):
         "feed_age_s": None,
         "feed_stale": False,
         "viewer_port": None,
-        "controller": {"mode": "inline", "pid": os.getpid(), "priority": "the API process's", "api_link": None},
+        "controller": {
+            "mode": "inline",
+            "pid": os.getpid(),
+            "priority": "the API process's",
+            "api_link": None,
+        },
     }
 
 
