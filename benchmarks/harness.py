@@ -125,12 +125,27 @@ class ServiceProcess:
         return None if self._proc is None else self._proc.pid
 
     def cpu_seconds(self) -> float | None:
-        """CPU time (user + system) the service process has used so far [s] (Linux ``/proc``; else None)."""
-        try:
-            fields = open(f"/proc/{self.pid}/stat").read().rsplit(")", 1)[1].split()
-        except (OSError, IndexError):
+        """CPU time (user + system) the service has used so far [s]: its process and every process below it
+        (the controller, the planning workers) that is still running (Linux ``/proc``; else None)."""
+        if self.pid is None:
             return None
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        stats: dict[int, list[str]] = {}
+        for entry in os.listdir("/proc"):
+            if entry.isdigit():
+                try:
+                    stats[int(entry)] = open(f"/proc/{entry}/stat").read().rsplit(")", 1)[1].split()
+                except (OSError, IndexError):
+                    continue
+        if self.pid not in stats:
+            return None
+        tree, frontier = {self.pid}, [self.pid]
+        while frontier:
+            parent = frontier.pop()
+            kids = [p for p, f in stats.items() if int(f[1]) == parent and p not in tree]
+            tree.update(kids)
+            frontier += kids
+        ticks = sum(int(stats[p][11]) + int(stats[p][12]) for p in tree)
+        return ticks / os.sysconf("SC_CLK_TCK")
 
     def __enter__(self) -> ServiceProcess:
         cmd = [sys.executable, "-m", "cli", "serve", "--port", str(self.port)]

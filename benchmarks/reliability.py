@@ -63,7 +63,15 @@ FEED_HZ = 100.0
 MAX_REQUESTS = 200_000  # per run, whatever the duration (a soak: MAX_REQUESTS_PER_S a second)
 MAX_REQUESTS_PER_S = 2_000
 NOMINAL_PERIOD_MS = 20.0
-TARGETS = {"http_5xx": 0, "control_period_ms_p99": 2 * NOMINAL_PERIOD_MS, "reconfigure_ms_p99": 20.0}
+TARGETS = {
+    "http_5xx": 0,
+    "idle_health_ms_p99": 5.0,
+    "decision_ms_p99": 10.0,
+    "control_period_ms_p99": 25.0,
+    "hog_control_period_ms_p99": 25.0,
+    "hog_decision_ms_p99": 10.0,
+    "reconfigure_ms_p99_offered": 20.0,
+}
 OFFERED_HZ = 5.0  # the open-loop phase: requests/s per client (20 clients: 100/s)
 PROBE_HZ = 20.0  # GET /health beside the clients: the floor of a request's latency
 IDLE_S = 10.0  # the probe alone against the idle service first (no feed, no task, no client)
@@ -484,6 +492,7 @@ async def _viewers(svc: Any, duration: float, viewers: int = VIEWERS) -> dict[st
             1 for e in events if e["kind"] == "feed_stale" and window[0] <= e["t"] <= window[1]
         ),
         "viewers_control_period_ms_p99": stats["period_ms"]["p99"],
+        "viewers_decision_ms_p99": stats["decision_ms"]["p99"],
         "viewers_tick_ms_p99": stats["tick_ms"]["p99"],
         "viewers_feed_frames": counts["feed_frames"],
         "viewers_tasks_run": counts["tasks"],
@@ -654,6 +663,41 @@ async def _faults(svc: Any) -> dict[str, Any]:
     }
 
 
+# --- hogs: one CPU-bound process per core beside the service ------------------------------------
+
+HOG_CODE = "while True: pass"
+
+
+async def _hog(svc: Any, duration: float) -> dict[str, Any]:
+    """One busy-looping process per core at normal priority beside a task and a ``FEED_HZ`` feed.
+
+    What an unrelated job (a compiler, another service) does to the controller: its period and
+    its decisions, from ``/stats``, with no planning client.
+    """
+    import subprocess
+    import sys
+
+    hogs = [
+        subprocess.Popen([sys.executable, "-c", HOG_CODE], stdin=subprocess.DEVNULL)
+        for _ in range(os.cpu_count() or 1)
+    ]
+    try:
+        load = await _load(svc, duration, clients=0)
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    stats = load["stats"]
+    return {
+        "hog_processes": len(hogs),
+        "hog_control_period_ms_p99": stats["period_ms"]["p99"],
+        "hog_decision_ms_p99": stats["decision_ms"]["p99"],
+        "hog_decisions": stats["decisions"],
+        "hog_health_ms_p99": _pct(load["latencies"]["/health"], 99),
+        "hog_stats": stats,
+    }
+
+
 # --- the run ------------------------------------------------------------------------------------
 
 
@@ -671,9 +715,40 @@ def _metrics(load: dict[str, Any], prefix: str = "") -> dict[str, Any]:
         f"{prefix}health_ms_p50": _pct(lat["/health"], 50),
         f"{prefix}health_ms_p99": _pct(lat["/health"], 99),
         f"{prefix}control_period_ms_p99": load["stats"]["period_ms"]["p99"],
+        f"{prefix}decision_ms_p99": load["stats"]["decision_ms"]["p99"],
         f"{prefix}service_cpu_ms_per_request": None if cpu is None else 1e3 * cpu / max(n, 1),
         f"{prefix}generator_cores": load["generator_cpu_s"] / load["elapsed_s"],
     }
+
+
+PHASES = ("", "offered_", "viewers_", "hog_")  # the phases with a task and a feed (their metric prefixes)
+
+
+def _at_most(value: float | None, target: float) -> bool:
+    """A figure within its target (a missing one is not)."""
+    return value is not None and value <= target
+
+
+def _worst(metrics: dict[str, Any]) -> dict[str, Any]:
+    """``control_period_ms_p99`` and ``decision_ms_p99`` of the worst phase, and which phase that was.
+
+    The saturating load's own figures stay as ``load_control_period_ms_p99``, ``load_decision_ms_p99``.
+    """
+    out: dict[str, Any] = {
+        "load_control_period_ms_p99": metrics.get("control_period_ms_p99"),
+        "load_decision_ms_p99": metrics.get("decision_ms_p99"),
+    }
+    for name in ("control_period_ms_p99", "decision_ms_p99"):
+        values: dict[str, float] = {}
+        for p in PHASES:
+            v = metrics.get(p + name)
+            if v is not None:
+                values[p or "load_"] = float(v)
+        if values:
+            phase = max(values, key=values.__getitem__)
+            out[name] = values[phase]
+            out[name.replace("_p99", "_worst_phase")] = phase.rstrip("_")
+    return out
 
 
 def run(quick: bool = False, rate: float = OFFERED_HZ, soak: float | None = None) -> dict[str, Any]:
@@ -698,6 +773,8 @@ def run(quick: bool = False, rate: float = OFFERED_HZ, soak: float | None = None
         offered = asyncio.run(_load(svc, duration, rate_hz=rate)) if rate > 0 else None
         viewers = asyncio.run(_viewers(svc, 8.0 if quick else 30.0))
         viewers_stale_events = viewers.pop("stale_events")
+        hog = asyncio.run(_hog(svc, duration))
+        hog_stats = hog.pop("hog_stats")
         faults = asyncio.run(_faults(svc))
         rss_after = rss_mb(svc.pid)
     stats = load["stats"]
@@ -724,17 +801,16 @@ def run(quick: bool = False, rate: float = OFFERED_HZ, soak: float | None = None
         "rss_mb_after": rss_after,
         **{k: v for k, v in faults.items() if k != "faults"},
         **viewers,
+        **hog,
     }
     if offered is not None:
         metrics.update(_metrics(offered, "offered_"), offered_rate_per_client_hz=rate)
         metrics["offered_error_rate"] = offered["error_rate"]
+        metrics["reconfigure_ms_p99_offered"] = metrics["offered_reconfigure_ms_p99"]
+    metrics.update(_worst(metrics))
     met = {
         "http_5xx": fives + faults["bad_inputs_5xx"] == 0,
-        "control_period_ms_p99": max(
-            metrics["control_period_ms_p99"] or 1e9, metrics.get("offered_control_period_ms_p99") or 0.0
-        )
-        <= TARGETS["control_period_ms_p99"],
-        "reconfigure_ms_p99": (metrics["reconfigure_ms_p99"] or 1e9) <= TARGETS["reconfigure_ms_p99"],
+        **{k: _at_most(metrics.get(k), v) for k, v in TARGETS.items() if k != "http_5xx"},
         **viewers_met(metrics),
     }
     result = {
@@ -751,6 +827,7 @@ def run(quick: bool = False, rate: float = OFFERED_HZ, soak: float | None = None
             "stats": stats,
             "offered_stats": None if offered is None else offered["stats"],
             "viewers_stale_events": viewers_stale_events,
+            "hog_stats": hog_stats,
         },
     }
     if REPORT.exists():
@@ -851,9 +928,9 @@ def figures_markdown(result: dict[str, Any]) -> str:
             "",
         ),
         (
-            "POST /reconfigure p50 / p99, saturated (target p99 <= 20 ms)",
+            "POST /reconfigure p50 / p99, saturated (the target is on the offered load below)",
             f"{_fmt(m['reconfigure_ms_p50'], ' ms')} / {_fmt(m['reconfigure_ms_p99'], ' ms')}",
-            ok[met["reconfigure_ms_p99"]],
+            "",
         ),
         (
             "POST /reconfigure: OMRM's own time p99 (timings_ms.total)",
@@ -868,10 +945,11 @@ def figures_markdown(result: dict[str, Any]) -> str:
     ]
     rows.append(
         (
-            "GET /health p50 / p99 (the probe: a request with no planning): idle service / saturated",
+            "GET /health p50 / p99 (the probe: a request with no planning): idle service (target p99 <= 5 ms) "
+            "/ saturated (the same-run floor)",
             f"{_fmt(m.get('idle_health_ms_p50'), ' ms')} / {_fmt(m.get('idle_health_ms_p99'), ' ms')}; "
             f"{_fmt(m.get('health_ms_p50'), ' ms')} / {_fmt(m.get('health_ms_p99'), ' ms')}",
-            "",
+            ok[met["idle_health_ms_p99"]],
         )
     )
     if m.get("service_cpu_ms_per_request") is not None:
@@ -892,9 +970,9 @@ def figures_markdown(result: dict[str, Any]) -> str:
                 "",
             ),
             (
-                "POST /reconfigure p50 / p99 at that offered load (not the target's measure)",
+                "POST /reconfigure p50 / p99 at that offered load (target p99 <= 20 ms)",
                 f"{_fmt(m['offered_reconfigure_ms_p50'], ' ms')} / {_fmt(m['offered_reconfigure_ms_p99'], ' ms')}",
-                "",
+                ok[met["reconfigure_ms_p99_offered"]],
             ),
             (
                 "GET /health p50 / p99 at that offered load (the floor)",
@@ -910,10 +988,20 @@ def figures_markdown(result: dict[str, Any]) -> str:
         ]
     rows += [
         (
-            "control period p50 / p99 / max, saturated (target p99 <= 40 ms)",
-            f"{_fmt(m['control_period_ms_p50'], ' ms')} / {_fmt(m['control_period_ms_p99'], ' ms')} / "
+            "control period p50 / p99 / max, saturated",
+            f"{_fmt(m['control_period_ms_p50'], ' ms')} / {_fmt(m['load_control_period_ms_p99'], ' ms')} / "
             f"{_fmt(m['control_period_ms_max'], ' ms')}",
+            "",
+        ),
+        (
+            "control period p99, the worst phase (target <= 25 ms, period 20 ms)",
+            f"{_fmt(m['control_period_ms_p99'], ' ms')} ({m.get('control_period_ms_worst_phase')})",
             ok[met["control_period_ms_p99"]],
+        ),
+        (
+            "decision p99 (a world version's arrival to its command), the worst phase (target <= 10 ms)",
+            f"{_fmt(m.get('decision_ms_p99'), ' ms')} ({m.get('decision_ms_worst_phase')})",
+            ok[met["decision_ms_p99"]],
         ),
         ("control period jitter (std)", _fmt(m["control_jitter_ms"], " ms"), ""),
         ("control tick p99", _fmt(m["tick_ms_p99"], " ms"), ""),
@@ -946,6 +1034,20 @@ def figures_markdown(result: dict[str, Any]) -> str:
                 "viewers: false stale-feed holds (feed on time; target 0) / control period p99",
                 f"{m['viewers_false_stale_holds']} / {_fmt(m['viewers_control_period_ms_p99'], ' ms')}",
                 ok[met["viewers_false_stale_holds"]],
+            ),
+        ]
+    if "hog_processes" in m:
+        rows += [
+            (
+                f"hog: {m['hog_processes']} busy-looping processes (one per core, normal priority) beside a task "
+                "and a 100 Hz feed: control period p99 (target <= 25 ms)",
+                _fmt(m["hog_control_period_ms_p99"], " ms"),
+                ok[met["hog_control_period_ms_p99"]],
+            ),
+            (
+                "hog: decision p99 (target <= 10 ms) / GET /health p99 beside them",
+                f"{_fmt(m['hog_decision_ms_p99'], ' ms')} / {_fmt(m['hog_health_ms_p99'], ' ms')}",
+                ok[met["hog_decision_ms_p99"]],
             ),
         ]
     lines = [

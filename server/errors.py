@@ -89,6 +89,18 @@ class ControllerUnavailable(ServiceError):
     """The controller process is gone or does not answer (HTTP 503): nothing reaches the arm now."""
 
 
+class PlanningBusy(ServiceError):
+    """A planning pool already holds its ``limit`` of requests (HTTP 429 with ``Retry-After``)."""
+
+    RETRY_AFTER_S = 1
+
+    def __init__(self, pool: str, limit: int):
+        super().__init__(
+            f"the {pool} pool already holds {limit} requests (setting planning_queue); retry after "
+            f"{self.RETRY_AFTER_S} s"
+        )
+
+
 class RemoteError(ServiceError):
     """An error the controller process answered with: its HTTP status and body, passed on as they are."""
 
@@ -114,6 +126,7 @@ STATUS: tuple[tuple[type[Exception], int], ...] = (
     (TaskConflict, 409),
     (StartMismatch, 409),
     (ControllerUnavailable, 503),
+    (PlanningBusy, 429),
 )
 
 
@@ -167,7 +180,10 @@ async def _domain_error(request: Request, exc: Exception) -> JSONResponse:
     code = status_for(exc)
     if code == 500:
         log.error("unmapped %s on %s", type(exc).__name__, request.url.path, exc_info=exc)
-    return error_reply(code, **error_body(exc))
+    reply = error_reply(code, **error_body(exc))
+    if isinstance(exc, PlanningBusy):
+        reply.headers["Retry-After"] = str(exc.RETRY_AFTER_S)
+    return reply
 
 
 async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
@@ -199,9 +215,12 @@ async def _http_error(request: Request, exc: Exception) -> JSONResponse:
     return reply
 
 
+INTERNAL_ERROR = {"error": "InternalError", "detail": "internal server error"}  # a 500's whole body
+
+
 async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
     log.error("unhandled error on %s %s", request.method, request.url.path, exc_info=exc)
-    return error_reply(500, "InternalError", "internal server error")
+    return error_reply(500, **INTERNAL_ERROR)
 
 
 def install(app: FastAPI) -> None:

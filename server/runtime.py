@@ -26,7 +26,6 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,10 +58,10 @@ from server.controller.remote import (
 from server.errors import TaskConflict, error_body
 from server.live.control import ControlLoop
 from server.live.driver import Driver, SimulatedArm
-from server.live.pacing import PacedThreadPool
 from server.live.replay import ScenarioReplay
 from server.live.state import OperatorInputs, RobotState
 from server.live.tasks import TaskManager
+from server.live.workers import ProcessPlanning, ThreadPlanning
 from server.live.world import World
 from server.settings import Settings
 from server.viewer.gate import GatedViewer
@@ -87,8 +86,8 @@ class Runtime:
     tasks: TaskManager | RemoteTasks
     replay: ScenarioReplay | RemoteReplay
     viewer: Viewer | None
-    planning_pool: ThreadPoolExecutor  # settings.planning_workers threads: /path, /reconfigure
-    batch_pool: ThreadPoolExecutor  # settings.batch_workers threads: /plan (see routes/planning.py)
+    planning_pool: ThreadPlanning | ProcessPlanning  # /path, /reconfigure (server.live.workers)
+    batch_pool: ThreadPlanning | ProcessPlanning  # /plan
     controller: ControllerLink | None = None  # settings.controller == "process"
     scratch: Path | None = None  # a temporary copy of an in-memory database for the controller
 
@@ -286,26 +285,15 @@ def _live_inline(settings: Settings, robot: RobotModel, planner: HybridPlanner) 
     }
 
 
-def _live_process(settings: Settings, database: ConfigurationDatabase, grid: GridSpec) -> dict[str, Any]:
+def _live_process(settings: Settings, db_path: Path, grid: GridSpec) -> dict[str, Any]:
     """The live parts in the controller process, and their stand-ins here (``settings.controller == "process"``).
 
-    The controller maps the database's file; an in-memory database is written to a temporary
-    one first (``scratch``, removed with the runtime).
+    The controller maps the database file at ``db_path``.
     """
-    scratch = None
-    path = database.path
-    if path is None:
-        scratch = Path(tempfile.mkdtemp(prefix="hybrid-planner-"))
-        path = database.save(scratch / "database.hpdb")
     log.info("start-up: controller process: starting (control loop, task, driver, live world)…")
     t0 = time.perf_counter()
-    link = ControllerLink(settings, str(path), grid)
-    try:
-        ready = link.start(CONTROLLER_START_TIMEOUT_S)
-    except Exception:
-        if scratch is not None:
-            shutil.rmtree(scratch, ignore_errors=True)
-        raise
+    link = ControllerLink(settings, str(db_path), grid)
+    ready = link.start(CONTROLLER_START_TIMEOUT_S)
     log.info(
         "start-up: controller process %d ready in %.2f s (%s)",
         ready.pid,
@@ -321,8 +309,45 @@ def _live_process(settings: Settings, database: ConfigurationDatabase, grid: Gri
         "tasks": RemoteTasks(link, settings.min_safety_distance_m),
         "replay": RemoteReplay(link),
         "controller": link,
-        "scratch": scratch,
     }
+
+
+def _database_file(database: ConfigurationDatabase) -> tuple[Path, Path | None]:
+    """The database's file for the other processes to map, and a temporary folder made for it (or None).
+
+    An in-memory database (tests build small ones) is written to a temporary folder first.
+    """
+    if database.path is not None:
+        return database.path, None
+    scratch = Path(tempfile.mkdtemp(prefix="hybrid-planner-"))
+    return database.save(scratch / "database.hpdb"), scratch
+
+
+def _planning_pools(
+    settings: Settings, robot: RobotModel, planner: HybridPlanner, db_path: Path | None, grid: GridSpec
+) -> tuple[ThreadPlanning | ProcessPlanning, ThreadPlanning | ProcessPlanning]:
+    """The /path + /reconfigure pool and the /plan pool (``settings.planning``), started."""
+    n, limit = settings.planning_worker_count(), settings.planning_queue
+    if settings.planning == "thread" or db_path is None:
+        return (
+            ThreadPlanning(planner, n, name="planning", limit=limit, duty=settings.planning_duty),
+            ThreadPlanning(planner, settings.batch_workers, name="batch-plan", limit=limit),
+        )
+    args = (robot.name, str(db_path), grid)
+    pools = (
+        ProcessPlanning(*args, n, name="planning", limit=limit, warm_up=settings.warm_up),
+        ProcessPlanning(
+            *args, settings.batch_workers, name="batch-plan", limit=limit, warm_up=settings.warm_up
+        ),
+    )
+    for p in pools:
+        p.start()
+    log.info(
+        "start-up: planning: %d + %d worker processes (/path and /reconfigure, /plan), loading in the background",
+        n,
+        settings.batch_workers,
+    )
+    return pools
 
 
 def _build(
@@ -334,18 +359,35 @@ def _build(
     if settings.warm_up:
         _load_kernels(database)
         _warm_up(planner)
-    if settings.controller == "process":
-        live = _live_process(settings, database, grid)
-    else:
-        live = _live_inline(settings, robot, planner)
+    processes = settings.controller == "process" or settings.planning == "process"
+    db_path, scratch = _database_file(database) if processes else (None, None)
+    pool, batch = _planning_pools(
+        settings, robot, planner, db_path, grid
+    )  # they load while the controller starts
+    try:
+        if settings.controller == "process":
+            assert db_path is not None
+            live = _live_process(settings, db_path, grid)
+        else:
+            live = _live_inline(settings, robot, planner)
+    except Exception:
+        for p in (pool, batch):
+            p.shutdown()
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
+        raise
     with_viewer = start_viewer if start_viewer is not None else settings.viewer_port != 0
     viewer = _viewer(settings, robot, live["world"], live["state"], live["operator"]) if with_viewer else None
-    pool = PacedThreadPool(
-        settings.planning_workers, duty=settings.planning_duty, thread_name_prefix="planning"
-    )
-    batch = ThreadPoolExecutor(settings.batch_workers, thread_name_prefix="batch-plan")
     rt = Runtime(
-        settings, robot, database, planner, viewer=viewer, planning_pool=pool, batch_pool=batch, **live
+        settings,
+        robot,
+        database,
+        planner,
+        viewer=viewer,
+        planning_pool=pool,
+        batch_pool=batch,
+        scratch=scratch,
+        **live,
     )
     if viewer is not None:
         _wire_viewer(viewer, rt)
@@ -404,7 +446,7 @@ def open_runtime(
             rt.tasks.close()
             rt.control.stop()
         for p in (rt.planning_pool, rt.batch_pool):
-            p.shutdown(wait=False, cancel_futures=True)  # a plan in progress ends on its own
+            p.shutdown()
         if rt.scratch is not None:
             shutil.rmtree(rt.scratch, ignore_errors=True)
 

@@ -7,6 +7,7 @@ List values (``HYBRID_PLANNER_CORS_ORIGINS``) are JSON: ``'["http://example.org:
 from __future__ import annotations
 
 import ipaddress
+import os
 from pathlib import Path
 from typing import Literal
 
@@ -100,12 +101,23 @@ class Settings(BaseSettings):
     warm_up: bool = Field(
         default=True, description="run one small plan at start-up (loads the compiled kernels before a task)"
     )
-    planning_workers: int = Field(
-        default=1,
+    planning: Literal["process", "thread"] = Field(
+        default="process",
+        description="where POST /path, /reconfigure and /plan compute: worker processes on the same database "
+        "file (process), or threads of the API process (thread: tests, debugging)",
+    )
+    planning_workers: int | None = Field(
+        default=None,
         ge=1,
         le=64,
-        description="POST /path and /reconfigure computed at once (more wait); the planner holds the interpreter "
-        "lock, so a second thread adds no throughput, only contention with the control loop",
+        description="POST /path and /reconfigure computed at once; default: one worker process per core "
+        "(planning=thread: 1, since a thread holds the interpreter lock)",
+    )
+    planning_queue: int = Field(
+        default=32,
+        ge=1,
+        le=4096,
+        description="requests a planning pool holds (computing or waiting); one more answers 429 with Retry-After",
     )
     planning_duty: float = Field(
         default=0.5,
@@ -133,7 +145,7 @@ class Settings(BaseSettings):
         default=1,
         ge=1,
         le=64,
-        description="POST /plan computed at once (more wait), in threads of their own: a plan of seconds never "
+        description="POST /plan computed at once (more wait), in a pool of its own: a plan of seconds never "
         "holds up /path and /reconfigure",
     )
     access_log: bool = Field(
@@ -145,6 +157,12 @@ class Settings(BaseSettings):
         default=500, ge=2, le=100_000, description="POST /plan subsamples longer trajectories to this many"
     )
     static_dir: Path = Field(default=STATIC_DIR, description="folder served at / and /static")
+
+    def planning_worker_count(self) -> int:
+        """``planning_workers``, or its default: the cores for processes, 1 for threads."""
+        if self.planning_workers is not None:
+            return self.planning_workers
+        return max(1, os.cpu_count() or 1) if self.planning == "process" else 1
 
     @model_validator(mode="after")
     def _safety_default_above_floor(self) -> Settings:

@@ -10,11 +10,12 @@ from hypothesis import settings
 
 from planner.robot import load_robot
 
-# Apps built inside the test process (TestClient, ServerThread) run the control loop in their own
-# threads: one app per test stays cheap. The shipped default, a controller process, is what
+# Apps built inside the test process (TestClient, ServerThread) run the control loop and the planning
+# in their own threads: one app per test stays cheap. The shipped default, a controller process, is what
 # `hybrid-planner serve` runs, and what the tests that start it (benchmarks.harness.ServiceProcess,
 # which passes no HYBRID_PLANNER_* variable on) and tests/test_controller_process.py exercise.
 os.environ.setdefault("HYBRID_PLANNER_CONTROLLER", "inline")
+os.environ.setdefault("HYBRID_PLANNER_PLANNING", "thread")
 
 settings.register_profile("ci", max_examples=40, deadline=None, derandomize=True)
 settings.load_profile("ci")

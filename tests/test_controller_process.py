@@ -42,6 +42,25 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (Linux /proc)."""
+    parent: dict[int, int] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    parent[int(entry)] = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+    out, frontier = [], [pid]
+    while frontier:
+        p = frontier.pop()
+        kids = [c for c, pp in parent.items() if pp == p]
+        out += kids
+        frontier += kids
+    return out
+
+
 def _wait_gone(pid: int, seconds: float) -> bool:
     end = time.monotonic() + seconds
     while _alive(pid) and time.monotonic() < end:
@@ -229,9 +248,13 @@ def test_a_killed_api_process_leaves_no_controller_and_sigterm_stops_both(env: d
     with svc:
         assert svc._proc is not None
         pid = httpx.get(f"{svc.url}/health").json()["controller"]["pid"]
+        assert httpx.post(f"{svc.url}/path", json=PATH, timeout=60).status_code == 200
+        children = _descendants(svc._proc.pid)
+        assert pid in children and len(children) >= 3  # the controller and the planning workers
         os.kill(svc._proc.pid, signal.SIGKILL)
         svc._proc.wait(10)
-        assert _wait_gone(pid, 5.0), "the controller outlived a killed API process"
+        left = [p for p in children if not _wait_gone(p, 5.0)]
+        assert not left, f"processes outlived a killed API process: {left}"
     svc = ServiceProcess(env=env, viewer=True, timeout=120)
     with svc:
         assert svc._proc is not None
@@ -253,3 +276,71 @@ def test_the_database_copy_of_an_in_memory_database_is_removed(tmp_path: Path) -
         scratch = app.state.runtime.scratch
         assert scratch is not None and (scratch / "database.hpdb").is_file()
     assert not scratch.exists()
+
+
+# --- planning worker processes ---------------------------------------------------------------------
+
+RECONFIGURE = {
+    "position": [0.45, 0.25, 0.25],
+    "q": PAPER_START_Q,
+    "obstacles": [{"id": "box", "kind": "box", "position": [0.45, 0.25, 0.4], "size": [0.3, 0.1, 0.1]}],
+}
+PATH = {"start": [0.42, 0.1, 0.26], "goal": [0.45, 0.25, 0.25], "obstacles": RECONFIGURE["obstacles"]}
+
+
+def _without_timings(body: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in body.items() if k not in ("timings_ms", "time_ms")}
+
+
+def test_worker_processes_answer_as_the_api_process_would() -> None:
+    with (
+        ServerThread(make_app(planning="process", planning_workers=2), timeout=120) as proc,
+        ServerThread(make_app(planning="thread"), timeout=60) as thread,
+    ):
+        rt: Any = proc.server.config.app.state.runtime
+        pids = set()
+        for path, body in (("/reconfigure", RECONFIGURE), ("/path", PATH)):
+            a = httpx.post(f"{proc.url}{path}", json=body, timeout=60)
+            b = httpx.post(f"{thread.url}{path}", json=body, timeout=60)
+            assert a.status_code == b.status_code == 200, (a.text, b.text)
+            assert _without_timings(a.json()) == _without_timings(b.json())
+        for _ in range(6):
+            pids.update(rt.planning_pool.pids())
+        assert pids and os.getpid() not in pids
+        far = {**RECONFIGURE, "position": [3.0, 0.0, 0.2]}
+        a, b = (
+            httpx.post(f"{proc.url}/reconfigure", json=far),
+            httpx.post(f"{thread.url}/reconfigure", json=far),
+        )
+        assert a.status_code == b.status_code == 422 and a.json() == b.json()
+
+
+def test_a_full_pool_answers_429_with_retry_after_and_a_dead_worker_503_then_recovers() -> None:
+    app: Any = make_app(planning="process", planning_workers=1, batch_workers=1, planning_queue=1)
+    plan = {"goal": [0.42, 0.40, 0.26], "q_start": PAPER_START_Q, "max_duration_s": 30.0, "dt": 0.002}
+    with ServerThread(app, timeout=120) as srv:
+
+        async def two() -> list[httpx.Response]:
+            async with httpx.AsyncClient(base_url=srv.url, timeout=120) as http:
+                first = asyncio.create_task(http.post("/plan", json=plan))
+                await asyncio.sleep(0.3)
+                second = await http.post("/plan", json=plan)
+                return [await first, second]
+
+        first, second = asyncio.run(two())
+        assert first.status_code == 200, first.text
+        assert second.status_code == 429 and second.headers["retry-after"] == "1"
+        assert second.json()["error"] == "PlanningBusy" and "planning_queue" in second.json()["detail"]
+
+        pool = app.state.runtime.planning_pool
+        assert httpx.post(f"{srv.url}/path", json=PATH, timeout=60).status_code == 200
+        (pid,) = pool.pids()
+
+        os.kill(pid, signal.SIGKILL)
+        assert _wait_gone(pid, 5.0)
+        time.sleep(0.2)  # the pool notices
+        r = httpx.post(f"{srv.url}/path", json=PATH, timeout=60)
+        assert r.status_code == 503 and r.json()["error"] == "PlanningWorkerDied", r.text
+        r = httpx.post(f"{srv.url}/path", json=PATH, timeout=120)
+        assert r.status_code == 200, r.text  # the pool was replaced
+        assert pool.pids() and pid not in pool.pids()

@@ -24,6 +24,7 @@ PHASES = (
     r"start-up: compiled kernels ready in \d+\.\d\d s \((all loaded from the cache|\d+ compiled and cached)\)",
     r"start-up: planner warm-up \(",
     r"start-up: planner warm-up took \d+\.\d\d s",
+    r"start-up: planning: \d+ \+ \d+ worker processes \(/path and /reconfigure, /plan\)",
     r"start-up: controller process: starting \(control loop, task, driver, live world\)",
     r"start-up: controller process \d+ ready in \d+\.\d\d s \(niceness -?\d+",
     r"hybrid-planner: ready: API on http://127\.0\.0\.1:\d+ \(landing page /\), viewer on (off|http://\S+)",

@@ -35,11 +35,15 @@ def test_write_figures_replaces_only_the_figures_section(tmp_path: Path) -> None
         "control_jitter_ms": 1.0, "tick_ms_p99": 2.0, "feed_frames": 500, "tasks_run": 1,
         "rss_mb_before": 300.0, "rss_mb_after_load": 301.0, "rss_mb_after": 302.0,
         "bad_inputs_tried": 22, "bad_inputs_5xx": 0, "faults_tried": 5, "faults_survived": 5,
+        "load_control_period_ms_p99": 21.0, "control_period_ms_worst_phase": "hog", "decision_ms_p99": 12.0,
+        "decision_ms_worst_phase": "load", "idle_health_ms_p50": 1.0, "idle_health_ms_p99": 3.0,
     }  # fmt: skip
     result = {
         "quick": True,
         "metrics": m,
-        "targets_met": {"http_5xx": True, "control_period_ms_p99": True, "reconfigure_ms_p99": True},
+        "targets_met": {
+            "http_5xx": True, "control_period_ms_p99": True, "decision_ms_p99": False, "idle_health_ms_p99": True,
+        },  # fmt: skip
         "details": {"load_average": (0.5, 0.5, 0.5), "cpus": 2},
     }
     doc = tmp_path / "R.md"
@@ -47,6 +51,8 @@ def test_write_figures_replaces_only_the_figures_section(tmp_path: Path) -> None
     reliability.write_figures(doc, result)
     text = doc.read_text()
     assert text.startswith("# head") and text.rstrip().endswith("tail") and "old" not in text
-    assert "| faults survived | 5 of 5 | met |" in text and "| 1 ms / 2 ms | met |" in text
+    assert "| faults survived | 5 of 5 | met |" in text and "| 1 ms / 2 ms |  |" in text
+    assert "(target <= 25 ms, period 20 ms) | 21 ms (hog) | met |" in text
+    assert "the worst phase (target <= 10 ms) | 12 ms (load) | **missed** |" in text
     reliability.write_figures(doc, result)  # idempotent: one section
     assert doc.read_text().count(reliability.START) == 1

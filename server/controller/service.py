@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from planner import GridSpec, HybridPlanner, load_database, load_robot
-from server.errors import error_body, status_for
+from server.errors import INTERNAL_ERROR, error_body, status_for
 from server.live.control import ControlLoop
 from server.live.driver import SimulatedArm
 from server.live.replay import ScenarioReplay
@@ -257,9 +257,9 @@ class _Server:
             reply: tuple = ("ret", rid, value)
         except Exception as exc:
             code = status_for(exc)
-            if code == 500:
+            if code == 500:  # the traceback to the log, never into an answer
                 log.exception("controller call %s failed", method)
-            reply = ("err", rid, (code, error_body(exc)))
+            reply = ("err", rid, (code, INTERNAL_ERROR if code == 500 else error_body(exc)))
         try:
             self.send(reply)
         except (OSError, EOFError):

@@ -96,6 +96,7 @@ ERROR_TEXT: dict[int, str] = {
     409: "no free configuration or path, or the arm is busy",
     413: "request body over the limit",
     422: "invalid input: the field and the allowed range",
+    429: "a planning pool is full (setting planning_queue): retry after the Retry-After seconds",
     500: "internal error (never with a stack trace)",
     503: "the controller process is not running: nothing reaches the arm",
 }
