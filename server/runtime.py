@@ -20,14 +20,16 @@ from __future__ import annotations
 import gc
 import logging
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -45,13 +47,22 @@ from planner import (
     workspace_grid,
 )
 from server import precompile
+from server.controller.link import ControllerLink
+from server.controller.remote import (
+    RemoteControl,
+    RemoteOperator,
+    RemoteReplay,
+    RemoteState,
+    RemoteTasks,
+    RemoteWorld,
+)
 from server.errors import TaskConflict, error_body
 from server.live.control import ControlLoop
 from server.live.driver import Driver, SimulatedArm
-from server.live.pacing import PacedThreadPool
 from server.live.replay import ScenarioReplay
 from server.live.state import OperatorInputs, RobotState
 from server.live.tasks import TaskManager
+from server.live.workers import ProcessPlanning, ThreadPlanning
 from server.live.world import World
 from server.settings import Settings
 from server.viewer.gate import GatedViewer
@@ -68,16 +79,18 @@ class Runtime:
     robot: RobotModel
     database: ConfigurationDatabase
     planner: HybridPlanner
-    world: World
-    state: RobotState
-    operator: OperatorInputs
-    driver: Driver
-    control: ControlLoop
-    tasks: TaskManager
-    replay: ScenarioReplay
+    world: World | RemoteWorld
+    state: RobotState | RemoteState
+    operator: OperatorInputs | RemoteOperator
+    driver: Driver | None  # None: the driver is the controller process's
+    control: ControlLoop | RemoteControl
+    tasks: TaskManager | RemoteTasks
+    replay: ScenarioReplay | RemoteReplay
     viewer: Viewer | None
-    planning_pool: ThreadPoolExecutor  # settings.planning_workers threads: /path, /reconfigure
-    batch_pool: ThreadPoolExecutor  # settings.batch_workers threads: /plan (see routes/planning.py)
+    planning_pool: ThreadPlanning | ProcessPlanning  # /path, /reconfigure (server.live.workers)
+    batch_pool: ThreadPlanning | ProcessPlanning  # /plan
+    controller: ControllerLink | None = None  # settings.controller == "process"
+    scratch: Path | None = None  # a temporary copy of an in-memory database for the controller
 
     def database_summary(self) -> dict | None:
         """The database's ``info()`` (header and sizes), or ``None`` when none is loaded."""
@@ -126,6 +139,8 @@ def cached_kernels() -> int:
     where = kernel_cache_dir()
     return sum(1 for _ in where.rglob("*.nbi")) if where.is_dir() else 0
 
+
+CONTROLLER_START_TIMEOUT_S = 300.0  # it loads the database and the kernels the start-up has just cached
 
 # Fewer compiled functions than this in numba's cache (the service reaches about 45; the database
 # build alone caches 8) means a first start: compile in a second process too (server.precompile).
@@ -239,14 +254,8 @@ def _viewer(
     )
 
 
-def _build(
-    settings: Settings, robot: RobotModel, database: ConfigurationDatabase, start_viewer: bool | None
-) -> Runtime:
-    """Every part of the runtime, wired together and not yet started (the planner warmed up)."""
-    planner = HybridPlanner(robot, database, grid_from(settings, robot))
-    if settings.warm_up:
-        _load_kernels(database)
-        _warm_up(planner)
+def _live_inline(settings: Settings, robot: RobotModel, planner: HybridPlanner) -> dict[str, Any]:
+    """The live parts as threads of this process (``settings.controller == "inline"``)."""
     world = World()
     state = RobotState(robot)
     operator = OperatorInputs(settings.safety_distance_m)
@@ -263,27 +272,120 @@ def _build(
         planner, control, driver, state, world, operator, min_safety_distance_m=settings.min_safety_distance_m
     )
     replay = ScenarioReplay(world, max_frame_bytes=settings.ws_max_frame_bytes)
-    with_viewer = start_viewer if start_viewer is not None else settings.viewer_port != 0
-    viewer = _viewer(settings, robot, world, state, operator) if with_viewer else None
-    pool = PacedThreadPool(
-        settings.planning_workers, duty=settings.planning_duty, thread_name_prefix="planning"
+    return {
+        "world": world,
+        "state": state,
+        "operator": operator,
+        "driver": driver,
+        "control": control,
+        "tasks": tasks,
+        "replay": replay,
+    }
+
+
+def _live_process(settings: Settings, db_path: Path, grid: GridSpec) -> dict[str, Any]:
+    """The live parts in the controller process, and their stand-ins here (``settings.controller == "process"``).
+
+    The controller maps the database file at ``db_path``.
+    """
+    log.info("start-up: controller process: starting (control loop, task, driver, live world)…")
+    t0 = time.perf_counter()
+    link = ControllerLink(settings, str(db_path), grid)
+    ready = link.start(CONTROLLER_START_TIMEOUT_S)
+    log.info(
+        "start-up: controller process %d ready in %.2f s (%s)",
+        ready.pid,
+        time.perf_counter() - t0,
+        ready.priority,
     )
-    batch = ThreadPoolExecutor(settings.batch_workers, thread_name_prefix="batch-plan")
+    return {
+        "world": RemoteWorld(link),
+        "state": RemoteState(link),
+        "operator": RemoteOperator(link),
+        "driver": None,
+        "control": RemoteControl(link, settings.control_rate_hz),
+        "tasks": RemoteTasks(link, settings.min_safety_distance_m),
+        "replay": RemoteReplay(link),
+        "controller": link,
+    }
+
+
+def _database_file(database: ConfigurationDatabase) -> tuple[Path, Path | None]:
+    """The database's file for the other processes to map, and a temporary folder made for it (or None).
+
+    An in-memory database (tests build small ones) is written to a temporary folder first.
+    """
+    if database.path is not None:
+        return database.path, None
+    scratch = Path(tempfile.mkdtemp(prefix="hybrid-planner-"))
+    return database.save(scratch / "database.hpdb"), scratch
+
+
+def _planning_pools(
+    settings: Settings, robot: RobotModel, planner: HybridPlanner, db_path: Path | None, grid: GridSpec
+) -> tuple[ThreadPlanning | ProcessPlanning, ThreadPlanning | ProcessPlanning]:
+    """The /path + /reconfigure pool and the /plan pool (``settings.planning``), started."""
+    n, limit = settings.planning_worker_count(), settings.planning_queue
+    if settings.planning == "thread" or db_path is None:
+        return (
+            ThreadPlanning(planner, n, name="planning", limit=limit, duty=settings.planning_duty),
+            ThreadPlanning(planner, settings.batch_workers, name="batch-plan", limit=limit),
+        )
+    args = (robot.name, str(db_path), grid)
+    pools = (
+        ProcessPlanning(*args, n, name="planning", limit=limit, warm_up=settings.warm_up),
+        ProcessPlanning(
+            *args, settings.batch_workers, name="batch-plan", limit=limit, warm_up=settings.warm_up
+        ),
+    )
+    for p in pools:
+        p.start()
+    log.info(
+        "start-up: planning: %d + %d worker processes (/path and /reconfigure, /plan), loading in the background",
+        n,
+        settings.batch_workers,
+    )
+    return pools
+
+
+def _build(
+    settings: Settings, robot: RobotModel, database: ConfigurationDatabase, start_viewer: bool | None
+) -> Runtime:
+    """Every part of the runtime, wired together and not yet started (the planner warmed up)."""
+    grid = grid_from(settings, robot)
+    planner = HybridPlanner(robot, database, grid)
+    if settings.warm_up:
+        _load_kernels(database)
+        _warm_up(planner)
+    processes = settings.controller == "process" or settings.planning == "process"
+    db_path, scratch = _database_file(database) if processes else (None, None)
+    pool, batch = _planning_pools(
+        settings, robot, planner, db_path, grid
+    )  # they load while the controller starts
+    try:
+        if settings.controller == "process":
+            assert db_path is not None
+            live = _live_process(settings, db_path, grid)
+        else:
+            live = _live_inline(settings, robot, planner)
+    except Exception:
+        for p in (pool, batch):
+            p.shutdown()
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
+        raise
+    with_viewer = start_viewer if start_viewer is not None else settings.viewer_port != 0
+    viewer = _viewer(settings, robot, live["world"], live["state"], live["operator"]) if with_viewer else None
     rt = Runtime(
         settings,
         robot,
         database,
         planner,
-        world,
-        state,
-        operator,
-        driver,
-        control,
-        tasks,
-        replay,
-        viewer,
+        viewer=viewer,
         planning_pool=pool,
         batch_pool=batch,
+        scratch=scratch,
+        **live,
     )
     if viewer is not None:
         _wire_viewer(viewer, rt)
@@ -335,11 +437,16 @@ def open_runtime(
         sys.setswitchinterval(switch)
         if rt.viewer is not None:
             rt.viewer.stop()
-        rt.replay.stop()
-        rt.tasks.close()
-        rt.control.stop()
+        if rt.controller is not None:
+            rt.controller.stop()  # its replay and task stop, the arm halts, the process exits
+        else:
+            rt.replay.stop()
+            rt.tasks.close()
+            rt.control.stop()
         for p in (rt.planning_pool, rt.batch_pool):
-            p.shutdown(wait=False, cancel_futures=True)  # a plan in progress ends on its own
+            p.shutdown()
+        if rt.scratch is not None:
+            shutil.rmtree(rt.scratch, ignore_errors=True)
 
 
 def warm_caches(settings: Settings | None = None) -> None:

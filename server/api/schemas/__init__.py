@@ -35,6 +35,7 @@ from server.api.schemas.planning import (
     TimingSummary,
 )
 from server.api.schemas.robot import (
+    ControllerHealth,
     FkRequest,
     FkResponse,
     FramePose,
@@ -75,6 +76,7 @@ __all__ = [
     "BoxIn",
     "CapsuleIn",
     "ControlStats",
+    "ControllerHealth",
     "Coord",
     "CylinderIn",
     "ErrorBody",
