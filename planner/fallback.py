@@ -2,19 +2,20 @@
 
 The paper (section IV-B): "When none of the configuration candidates stored in the database is
 suitable for the obstacle avoidance, [...] we use traditional sampling-based method for the
-next-step planning." Here: OMPL's RRT-Connect (ompl 2.0.1 nanobind bindings) plans in joint
-space from theta_{k-1} to any of a few goal configurations reaching x_k.
+next-step planning." Here: a compiled RRT-Connect (:func:`planner.rrt.rrt_connect`, numba)
+plans in joint space from theta_{k-1} to any of a few goal configurations reaching x_k.
 
-- :func:`plan_joint_path` knows nothing about robots: it takes the start, goal
-  configurations, a validity callable and an optional motion check (behaviour passed in).
-- :func:`plan_to_target` builds those from the database and the collision model: goals are
-  the database candidates for x_k that are free (layer (a), then FCL), nearest (by RMSE)
-  first (:func:`planner.omrm.free_candidates`); validity is the collision model with the
-  safety distance; every segment of the simplified path is verified with
-  :func:`planner.collision.motion_free`.
+- :func:`plan_to_target` builds the problem from the database and the collision model: goals
+  are the database candidates for x_k that are free (layer (a), then FCL), nearest (by RMSE)
+  first (:func:`planner.omrm.free_candidates`); the compiled planner checks its edges with the
+  fast motion check (:mod:`planner.collision.sweep`) and shortcuts the path, and every edge
+  of the path returned is verified with :func:`planner.collision.motion_free` (exact).
 - :func:`reconfigure_or_plan` is OMRM with this planner behind it: when a latency bound ends
   OMRM's search before it decided every free candidate (``failure="budget"``), the fallback
   plans to the nearest free candidates, and its path's end is the answer.
+- :func:`plan_joint_path` is OMPL's RRT-Connect (ompl 2.0.1 nanobind bindings) with a Python
+  validity callable and an optional motion check (behaviour passed in): the baseline of
+  ``hybrid-planner bench compare`` and ``bench fallback``.
 
 Failures are results, never exceptions: ``FallbackResult(ok=False, reason=...)``.
 Units: [rad], [m]; joint bounds are the robot's limits (+-2 pi for UR arms).
@@ -30,19 +31,15 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from planner.collision import (
-    AMBIGUOUS,
-    COLLIDING,
-    FREE,
     FclChecker,
     ObstacleSet,
     check_safety,
-    classify,
-    motion_free,
 )
 from planner.errors import InvalidInput
 from planner.obstacles import Obstacle
 from planner.omrm import OMRMOptions, OMRMResult, free_candidates, reconfigure
 from planner.omrm.options import BUDGET
+from planner.rrt import RRTOptions, rrt_connect
 
 Validity = Callable[[np.ndarray], bool]
 MotionCheck = Callable[[np.ndarray, np.ndarray], bool]
@@ -237,19 +234,6 @@ class _RRTConnect:
         return np.array([[st[i] for i in range(n)] for st in ss.getSolutionPath().getStates()])
 
 
-def _validity(robot, ob: ObstacleSet, d_s: float, checker: FclChecker) -> Validity:  # type: ignore[no-untyped-def]
-    def is_valid(q: np.ndarray) -> bool:
-        status = classify(robot, q, ob, d_s)[0]
-        if status == FREE:
-            return True
-        if status == COLLIDING:
-            return False
-        assert status == AMBIGUOUS
-        return checker.is_free(q, ob, d_s)
-
-    return is_valid
-
-
 def plan_to_target(
     db,  # type: ignore[no-untyped-def]
     q_start: object,
@@ -267,8 +251,10 @@ def plan_to_target(
 
     Goals: up to ``n_goals`` database candidates for ``target`` that are collision-free, in
     ascending RMSE from ``q_start`` (theta6 kept from it; :func:`planner.omrm.free_candidates`).
-    The validity checker is the collision model with safety distance ``safety`` [m]; every
-    path segment is verified by :func:`planner.collision.motion_free` with ``max_step_m``.
+    The compiled RRT-Connect (:func:`planner.rrt.rrt_connect`) plans to any of them with
+    safety distance ``safety`` [m] and motion resolution ``max_step_m`` [m]; every edge of
+    its path is verified by :func:`planner.collision.motion_free`. ``seed``: the planner's
+    first seed (None: 0), so a call is reproducible.
 
     Raises:
         InvalidInput: bad q_start, n_goals, target or safety. InvalidObstacle: a bad obstacle.
@@ -293,20 +279,10 @@ def plan_to_target(
     remaining = float(time_limit_s) - (time.perf_counter() - t0)
     if remaining <= 1e-4:
         return FallbackResult(False, None, "time budget spent choosing goals", _ms_since(t0))
-
-    def motion_check(a: np.ndarray, b: np.ndarray) -> bool:
-        return motion_free(robot, a, b, ob, d_s, max_step_m, ch)[0]
-
-    res = plan_joint_path(
-        start,
-        goals.q,
-        _validity(robot, ob, d_s, ch),
-        lower=robot.lower,
-        upper=robot.upper,
-        time_limit_s=remaining,
-        motion_check=motion_check,
-        seed=seed,
-    )
+    res = rrt_connect(
+        robot, start, goals.q, ob, d_s, time_limit_s=remaining, options=RRTOptions(max_step_m=max_step_m),
+        checker=ch, seed=seed,
+    )  # fmt: skip
     return FallbackResult(res.ok, res.path, res.reason, _ms_since(t0), res.goal)
 
 

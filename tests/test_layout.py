@@ -27,6 +27,7 @@ STAGES = (
     "planner.omrm",
     "planner.astar",
     "planner.safety",
+    "planner.rrt",
     "planner.fallback",
     "planner.hybrid",
     "planner.scenarios",

@@ -48,7 +48,13 @@ the names the rest of the planner uses):
 - :mod:`~planner.collision.fcl_checker`: layer (b), :class:`FclChecker`, and :func:`free_config`;
 - :mod:`~planner.collision.walk`: the compiled walks along a joint-space motion;
 - :mod:`~planner.collision.motion`: :func:`motion_free`, :func:`check_motion` and the rest of
-  the motion checks.
+  the motion checks;
+- :mod:`~planner.collision.fast`: the fast compiled verdicts of configurations
+  (:func:`fast_classify`: layer (a)'s verdicts with cheap bounds first, FK inlined, early
+  exit; :func:`fast_free`: with FCL for the ambiguous);
+- :mod:`~planner.collision.sweep`: the fast compiled check of straight motions, in bisection
+  order with clearance skipping (:func:`fast_motions`, :func:`fast_motion_free`), the one the
+  compiled RRT-Connect (:mod:`planner.rrt`) inlines.
 
 Frames and units: base frame, metres, radians. ``q`` is (N, 6) [rad] (or (6,)); segments are
 (N, K, 2, 3) [m], the axis end points of the K capsules as in
@@ -83,9 +89,11 @@ from .conservative import (
     plane_collision,
     self_collision,
 )
+from .fast import PARALLEL_MIN, fast_classify, fast_free
 from .fcl_checker import FclChecker, free_config
 from .motion import FCL_SAMPLE_COST, MotionVerdict, check_motion, coarse_collides, motion_free, motion_samples
 from .obstacle_set import KIND_CODE, ObstacleSet, check_safety
+from .sweep import fast_motion_free, fast_motions
 from .walk import UNFINISHED
 
 __all__ = [
@@ -96,6 +104,7 @@ __all__ = [
     "GOLDEN_ITERS",
     "HIT_MARGIN_M",
     "KIND_CODE",
+    "PARALLEL_MIN",
     "TOL_M",
     "UNFINISHED",
     "FclChecker",
@@ -109,6 +118,10 @@ __all__ = [
     "clearance_state",
     "coarse_collides",
     "conservative_free",
+    "fast_classify",
+    "fast_free",
+    "fast_motion_free",
+    "fast_motions",
     "forward",
     "free_config",
     "min_clearance",

@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from planner import astar, fallback, omrm
+from planner import astar, fallback, omrm, rrt
 from planner import kinematics as K
 from planner.astar import GridSpec, PathResult
 from planner.database import ConfigurationDatabase
@@ -187,6 +187,7 @@ class HybridPlanner:
         box = [make_obstacle("warm-up-box", "box", [0.45, 0.25, 0.4], size=[0.3, 0.1, 0.1])]
         steps = [
             lambda: omrm.warm_up(self.database, reverse=reverse),
+            lambda: rrt.warm_up(self.robot),  # the fallback's compiled RRT-Connect
             lambda: self.reconfigure(WARM_UP_Q, WARM_UP_GOAL, box),
             lambda: self.plan(WARM_UP_Q, WARM_UP_GOAL, lambda t: box, max_duration_s=max_duration_s),
             # a tick whose tool point is in an inflated cell starts A* from the nearest free cell
