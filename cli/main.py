@@ -13,7 +13,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-BENCH_SUITES = ("database", "omrm", "astar", "scenarios", "compare", "service", "reliability")
+BENCH_SUITES = (
+    "database", "omrm", "astar", "collision", "fallback", "scenarios", "compare", "service", "reliability",
+)  # fmt: skip
 
 
 def _emit(result: dict[str, Any], json_path: str | None) -> None:
@@ -41,8 +43,10 @@ def _cmd_db(args: argparse.Namespace) -> int:
 def _bench_suite(name: str) -> Any:
     """The benchmark module behind ``hybrid-planner bench NAME``."""
     import benchmarks.astar
+    import benchmarks.collision
     import benchmarks.compare
     import benchmarks.database
+    import benchmarks.fallback
     import benchmarks.omrm
     import benchmarks.reliability
     import benchmarks.scenarios
@@ -52,6 +56,8 @@ def _bench_suite(name: str) -> Any:
         "database": benchmarks.database,
         "omrm": benchmarks.omrm,
         "astar": benchmarks.astar,
+        "collision": benchmarks.collision,
+        "fallback": benchmarks.fallback,
         "scenarios": benchmarks.scenarios,
         "compare": benchmarks.compare,
         "service": benchmarks.service,

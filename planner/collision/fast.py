@@ -20,11 +20,12 @@ distance, and a pair the cheap bounds cannot settle gets layer (a)'s own verdict
 verdict is the one :func:`planner.collision.classify` gives (FREE, COLLIDING or AMBIGUOUS),
 only cheaper; tests/test_fast_collision.py checks the equality and the agreement with FCL.
 
-The pass also returns the configuration's margin [m]: the smallest of the obstacle
-clearances above ``d_s + TOL_M`` (radius included), of the plane clearances, and of half the
-self clearances. While no capsule-axis point moves more than the margin, the configuration
-stays FREE (two capsules of a self pair both move, hence the half);
-:mod:`planner.collision.sweep` skips motion samples with it.
+The pass also returns the configuration's margin: the smallest of the obstacle clearances
+above ``d_s + TOL_M`` (radius included), of the plane clearances and of the self clearances,
+each divided by how fast it can shrink. In metres (unit rates for capsules, 2 for self
+pairs, whose capsules both move): while no capsule-axis point moves more than the margin, the
+configuration stays FREE. :mod:`planner.collision.sweep` passes each capsule's and each self
+pair's own travel rate along a motion and skips the samples the margin proves free.
 """
 
 from __future__ import annotations
@@ -77,19 +78,22 @@ def _box_slab_lb(S, k, m, center, rot, half):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
-def _obstacle_pair(S, k, m, hk, rk, ob, safety, tol, hit_margin):  # type: ignore[no-untyped-def]
+def _obstacle_pair(S, k, m, hk, rk, ob, safety, tol, hit_margin, want):  # type: ignore[no-untyped-def]
     """(verdict of the pair, margin [m]) for capsule k of S against obstacle m.
 
     FREE with margin = lower bound - (d_s + tol + r_k) >= 0; COLLIDING (layer (a) proves
-    it); AMBIGUOUS (only FCL can tell), margin 0 for both.
+    it); AMBIGUOUS (only FCL can tell), margin 0 for both. A cheaper bound that proves the
+    pair free is accepted once its margin reaches ``want`` [m]; below that the next, tighter
+    bound is tried (a larger margin lets a motion check skip more samples).
     """
     kind, center, rot, half, radius, bound, seg_a, seg_b = ob
     free_at = safety + tol + rk
+    enough = free_at + want
     dx = S[k, 6] - center[m, 0]
     dy = S[k, 7] - center[m, 1]
     dz = S[k, 8] - center[m, 2]
     lb = math.sqrt(dx * dx + dy * dy + dz * dz) - hk - bound[m]
-    if lb >= free_at:
+    if lb >= enough:
         return FREE, lb - free_at
     km = kind[m]
     if km == 1:  # sphere: exact
@@ -98,7 +102,7 @@ def _obstacle_pair(S, k, m, hk, rk, ob, safety, tol, hit_margin):  # type: ignor
     elif km == 3:  # capsule: the midpoint's distance to its axis first, then exact
         lb = point_segment(S[k, 6], S[k, 7], S[k, 8], seg_a[m, 0], seg_a[m, 1], seg_a[m, 2],
                            seg_b[m, 0], seg_b[m, 1], seg_b[m, 2]) - hk - radius[m]  # fmt: skip
-        if lb >= free_at:
+        if lb >= enough:
             return FREE, lb - free_at
         lb = segment_segment(
             S[k, 0], S[k, 1], S[k, 2], S[k, 3], S[k, 4], S[k, 5],
@@ -106,15 +110,18 @@ def _obstacle_pair(S, k, m, hk, rk, ob, safety, tol, hit_margin):  # type: ignor
         ) - radius[m]  # fmt: skip
     elif km == 0:
         lb = max(lb, _box_slab_lb(S, k, m, center, rot, half))
-    if lb >= free_at:
+        if lb >= enough:
+            return FREE, lb - free_at
+    if (km == 1 or km == 3) and lb >= free_at:
         return FREE, lb - free_at
     hit_below = safety - _hit_margin(km, tol, hit_margin) + rk
     if km == 1 or km == 3:
         return (COLLIDING if lb < hit_below else AMBIGUOUS), 0.0
     lo, ub = _pair_bounds(
         S[k, 0], S[k, 1], S[k, 2], S[k, 3], S[k, 4], S[k, 5], m, kind, center, rot, half, radius, bound,
-        seg_a, seg_b, free_at, hit_below,
+        seg_a, seg_b, enough, hit_below,
     )  # fmt: skip
+    lo = max(lo, lb)
     if ub < hit_below:
         return COLLIDING, 0.0
     if lo >= free_at:
@@ -123,64 +130,76 @@ def _obstacle_pair(S, k, m, hk, rk, ob, safety, tol, hit_margin):  # type: ignor
 
 
 @njit(cache=True, inline="always")
-def _verdict(S, half_len, cap_radius, plane_checked, plane_z, self_pairs, ob, safety, tol, hit_margin, pad):  # type: ignore[no-untyped-def]
-    """(verdict, margin [m]) of the configuration whose capsule segments are S (K, 9) [m].
+def _verdict(S, half_len, cap_radius, plane_checked, plane_z, self_pairs, ob, safety, tol, hit_margin, mv):  # type: ignore[no-untyped-def]
+    """(verdict, margin) of the configuration whose capsule segments are S (K, 9) [m].
 
-    With ``pad`` = 0 the verdict is :func:`planner.collision.classify`'s; the margin (see the
-    module docstring) is meaningful for FREE only. ``pad`` > 0 [m] asks the plane and self
-    clearances for pad and 2 pad more (a plane or self clearance short of it is COLLIDING):
-    with ``safety`` raised by pad too, every point within pad of travel from a FREE sample is
-    free. The first proven collision returns at once.
+    mv = (pad, inv_cap (K,), inv_self (P,), want). Each clearance is divided by how fast it
+    can shrink (``1 / inv_cap[k]`` for capsule k's obstacle and plane clearances,
+    ``1 / inv_self[p]`` for self pair p) and the smallest quotient is the margin (meaningful
+    for FREE only; with unit rates, 2 for self pairs, it is in metres: see the module
+    docstring). A pair's cheap bound is refined while its quotient is below ``want``. Every
+    clearance must also exceed ``pad`` times its rate: with pad = 0 the verdict is
+    :func:`planner.collision.classify`'s; with pad > 0 a clearance short of it is COLLIDING,
+    so that every point within pad (times the rate) of a FREE sample keeps the safety distance
+    and is above the plane and clear of itself. The first proven collision returns at once.
     """
     K = S.shape[0]
     M = ob[0].shape[0]
+    pad, inv_cap, inv_self, want = mv
     margin = _BIG
     for k in range(K):
         if plane_checked[k]:
-            c = min(S[k, 2], S[k, 5]) - cap_radius[k] - plane_z - pad
+            c = min(S[k, 2], S[k, 5]) - cap_radius[k] - plane_z - pad / inv_cap[k]
             if c < 0.0:
                 return COLLIDING, 0.0
-            margin = min(margin, c)
+            margin = min(margin, c * inv_cap[k])
     status = FREE
     for k in range(K):
         hk, rk = half_len[k], cap_radius[k]
         for m in range(M):
-            v, c = _obstacle_pair(S, k, m, hk, rk, ob, safety, tol, hit_margin)
+            v, c = _obstacle_pair(S, k, m, hk, rk, ob, safety + pad / inv_cap[k], tol, hit_margin, want / inv_cap[k])
             if v == COLLIDING:
                 return COLLIDING, 0.0
             if v == AMBIGUOUS:
                 status = AMBIGUOUS
-            margin = min(margin, c)
+            margin = min(margin, c * inv_cap[k])
     for p in range(self_pairs.shape[0]):
         u, w = self_pairs[p, 0], self_pairs[p, 1]
-        touch = cap_radius[u] + cap_radius[w] + 2.0 * pad
+        touch = cap_radius[u] + cap_radius[w] + pad / inv_self[p]
         dx = S[u, 6] - S[w, 6]
         dy = S[u, 7] - S[w, 7]
         dz = S[u, 8] - S[w, 8]
         lb = math.sqrt(dx * dx + dy * dy + dz * dz) - half_len[u] - half_len[w]
-        if lb < touch:  # the shorter one's midpoint against the other's axis
+        enough = touch + want / inv_self[p]
+        if lb < enough:  # the shorter one's midpoint against the other's axis
             if half_len[u] > half_len[w]:
                 u, w = w, u
             lb = point_segment(S[u, 6], S[u, 7], S[u, 8], S[w, 0], S[w, 1], S[w, 2], S[w, 3], S[w, 4],
                                S[w, 5]) - half_len[u]  # fmt: skip
-        if lb < touch:
-            lb = segment_segment(
+        if lb < enough:
+            lb = max(lb, segment_segment(
                 S[u, 0], S[u, 1], S[u, 2], S[u, 3], S[u, 4], S[u, 5],
                 S[w, 0], S[w, 1], S[w, 2], S[w, 3], S[w, 4], S[w, 5],
-            )  # fmt: skip
+            ))  # fmt: skip
             if lb < touch:
                 return COLLIDING, 0.0
-        margin = min(margin, 0.5 * (lb - touch))
+        margin = min(margin, (lb - touch) * inv_self[p])
     return status, margin
 
 
 @njit(cache=True)
+def _metres(K, P, pad):  # type: ignore[no-untyped-def]
+    """mv for :func:`_verdict` with margins and ``pad`` in metres: (pad, ones (K,), halves (P,), 0)."""
+    return pad, np.ones(K), np.full(P, 0.5), 0.0
+
+
+@njit(cache=True)
 def _config_verdict(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius, plane_checked, plane_z,
-                    self_pairs, ob, safety, tol, hit_margin, pad, q, S):  # type: ignore[no-untyped-def]  # fmt: skip
-    """(verdict, margin [m]) of configuration q (n,) [rad]; S (K, 9) scratch; ``pad`` as :func:`_verdict`."""
+                    self_pairs, ob, safety, tol, hit_margin, mv, q, S):  # type: ignore[no-untyped-def]  # fmt: skip
+    """(verdict, margin) of configuration q (n,) [rad]; S (K, 9) scratch; ``mv`` as :func:`_verdict`."""
     _place_soa(origins, axes, cap_frame, cap_a, cap_b, q, S)
     return _verdict(
-        S, half_len, cap_radius, plane_checked, plane_z, self_pairs, ob, safety, tol, hit_margin, pad
+        S, half_len, cap_radius, plane_checked, plane_z, self_pairs, ob, safety, tol, hit_margin, mv
     )
 
 
@@ -189,9 +208,10 @@ def _batch_range(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius, p
                  self_pairs, ob, safety, tol, hit_margin, Q, out, start, stop):  # type: ignore[no-untyped-def]  # fmt: skip
     """out[i] = verdict of Q[i] (N, n) [rad] for start <= i < stop (out (N,) int8)."""
     S = np.empty((cap_frame.shape[0], 9))
+    mv = _metres(cap_frame.shape[0], self_pairs.shape[0], 0.0)
     for i in range(start, stop):
         v, _ = _config_verdict(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius, plane_checked,
-                               plane_z, self_pairs, ob, safety, tol, hit_margin, 0.0, Q[i], S)  # fmt: skip
+                               plane_z, self_pairs, ob, safety, tol, hit_margin, mv, Q[i], S)  # fmt: skip
         out[i] = v
 
 
@@ -210,9 +230,10 @@ def _batch_parallel(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius
 def _one_verdict(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius, plane_checked, plane_z,
                  self_pairs, ob, safety, tol, hit_margin, pad, q):  # type: ignore[no-untyped-def]  # fmt: skip
     """(verdict, margin [m]) of one configuration q (n,) [rad] (``pad`` as :func:`_verdict`)."""
+    mv = _metres(cap_frame.shape[0], self_pairs.shape[0], pad)
     S = np.empty((cap_frame.shape[0], 9))
     return _config_verdict(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius, plane_checked,
-                           plane_z, self_pairs, ob, safety, tol, hit_margin, pad, q, S)  # fmt: skip
+                           plane_z, self_pairs, ob, safety, tol, hit_margin, mv, q, S)  # fmt: skip
 
 
 @functools.lru_cache(maxsize=8)

@@ -9,9 +9,10 @@ continuous motion keeps a clearance of at least d_s - max_step / 2 when every sa
 
 Samples are visited in breadth-first bisection order (the middle first, then the quarters:
 a van der Corput order, so a collision is usually found after a few samples), each with the
-compiled verdict of :mod:`planner.collision.fast`. A FREE sample's margin c proves the
-floor(c / max_step) samples on each side free too (no point moves more than that far), so
-those are skipped. The first sample that is not FREE ends the check: COLLIDING is final,
+compiled verdict of :mod:`planner.collision.fast`. A FREE sample's margin c (each
+clearance divided by how fast it can shrink along this motion, see :func:`_rates`: a
+wrist pair only moves with the wrist joints, the base capsule never) proves the floor(c n)
+samples on each side free too, so those are skipped. The first sample that is not FREE ends the check: COLLIDING is final,
 AMBIGUOUS means only FCL can tell (:func:`fast_motion_free` then asks the exact walk).
 """
 
@@ -32,6 +33,8 @@ from .fcl_checker import FclChecker
 from .motion import _check_step, check_motion
 from .obstacle_set import ObstacleSet, check_safety
 
+SKIP_WANT = 8  # samples a pair's margin should skip before its cheap bound is accepted
+
 
 @njit(cache=True, inline="always")
 def _motion_samples_count(lever, q0, q1, max_step):  # type: ignore[no-untyped-def]
@@ -43,13 +46,41 @@ def _motion_samples_count(lever, q0, q1, max_step):  # type: ignore[no-untyped-d
 
 
 @njit(cache=True)
+def _rates(lever, q0, q1, cap_frame, self_pairs, pad, want):  # type: ignore[no-untyped-def]
+    """mv of :func:`planner.collision.fast._verdict` for q0 -> q1: margins in units of t.
+
+    Along the motion, capsule k's points move at most R_k = sum_{j < f_k} |dq_j| lever_j per
+    unit of t (only the joints before its frame f_k move it), and the distance of a self pair
+    (u, w) changes at most at sum_{f_u <= j < f_w} |dq_j| lever_j (the joints between their
+    frames; the rest move both rigidly together). Returns (pad, 1 / R_k (K,), 1 / R_uw (P,),
+    want), a large number where a rate is 0.
+    """
+    n = q0.shape[0]
+    cum = np.zeros(n + 1)
+    for j in range(n):
+        cum[j + 1] = cum[j] + abs(q1[j] - q0[j]) * lever[j]
+    K = cap_frame.shape[0]
+    inv_cap = np.empty(K)
+    for k in range(K):
+        r = cum[cap_frame[k]]
+        inv_cap[k] = 1.0 / r if r > 0.0 else 1e300
+    P = self_pairs.shape[0]
+    inv_self = np.empty(P)
+    for p in range(P):
+        fu, fw = cap_frame[self_pairs[p, 0]], cap_frame[self_pairs[p, 1]]
+        r = abs(cum[max(fu, fw)] - cum[min(fu, fw)])
+        inv_self[p] = 1.0 / r if r > 0.0 else 1e300
+    return pad, inv_cap, inv_self, want
+
+
+@njit(cache=True)
 def _sample_verdict(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius, plane_checked, plane_z,
-                    self_pairs, ob, safety, tol, hit_margin, pad, q0, q1, i, n, q, S):  # type: ignore[no-untyped-def]  # fmt: skip
+                    self_pairs, ob, safety, tol, hit_margin, mv, q0, q1, i, n, q, S):  # type: ignore[no-untyped-def]  # fmt: skip
     t = i / n
     for j in range(q0.shape[0]):
         q[j] = q0[j] + t * (q1[j] - q0[j])
     return _config_verdict(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius, plane_checked,
-                           plane_z, self_pairs, ob, safety, tol, hit_margin, pad, q, S)  # fmt: skip
+                           plane_z, self_pairs, ob, safety, tol, hit_margin, mv, q, S)  # fmt: skip
 
 
 @njit(cache=True)
@@ -58,29 +89,32 @@ def _motion_verdict(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius
                     q, S, queue):  # type: ignore[no-untyped-def]  # fmt: skip
     """(verdict, t of the first non-FREE sample or 1.0, samples evaluated, n) of q0 -> q1 (n_j,) [rad].
 
-    ``pad`` [m]: as :func:`planner.collision.fast._verdict` (``safety`` is taken as given).
+    ``pad``: 1 to ask every clearance at a sample for the most it can shrink in half a sample
+    spacing (see :func:`planner.collision.fast._verdict`), so that every point of a FREE
+    motion, not only its samples, keeps ``safety``; 0 for the samples only.
     Scratch: q (n_j,), S (K, 9), queue (C, 2) int64 (a larger one is allocated when
     C < n / 2 + 2). ``check_start`` / ``check_end``: whether the end samples still need a
     verdict (a tree node already known FREE does not).
     """
     n = _motion_samples_count(lever, q0, q1, max_step)
+    mv = _rates(lever, q0, q1, cap_frame, self_pairs, 0.5 * pad / n, SKIP_WANT / n)
     lo, hi, used = 0, n, 0
     if check_end:
         v, c = _sample_verdict(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius, plane_checked,
-                               plane_z, self_pairs, ob, safety, tol, hit_margin, pad, q0, q1, n, n, q, S)  # fmt: skip
+                               plane_z, self_pairs, ob, safety, tol, hit_margin, mv, q0, q1, n, n, q, S)  # fmt: skip
         used += 1
         if v != FREE:
             return v, 1.0, used, n
-        hi = n - int(c / max_step) - 1
+        hi = n - int(c * n) - 1
     else:
         hi = n - 1
     if check_start:
         v, c = _sample_verdict(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius, plane_checked,
-                               plane_z, self_pairs, ob, safety, tol, hit_margin, pad, q0, q1, 0, n, q, S)  # fmt: skip
+                               plane_z, self_pairs, ob, safety, tol, hit_margin, mv, q0, q1, 0, n, q, S)  # fmt: skip
         used += 1
         if v != FREE:
             return v, 0.0, used, n
-        lo = int(c / max_step) + 1
+        lo = int(c * n) + 1
     else:
         lo = 1
     if lo > hi:
@@ -97,11 +131,11 @@ def _motion_verdict(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius
         size -= 1
         mid = (a + b) // 2
         v, c = _sample_verdict(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius, plane_checked,
-                               plane_z, self_pairs, ob, safety, tol, hit_margin, pad, q0, q1, mid, n, q, S)  # fmt: skip
+                               plane_z, self_pairs, ob, safety, tol, hit_margin, mv, q0, q1, mid, n, q, S)  # fmt: skip
         used += 1
         if v != FREE:
             return v, mid / n, used, n
-        s = int(c / max_step)
+        s = int(c * n)
         if a <= mid - s - 1:
             tail = (head + size) % cap
             queue[tail, 0], queue[tail, 1] = a, mid - s - 1

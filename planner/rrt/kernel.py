@@ -47,15 +47,15 @@ def _nearest(T, count, a, x):  # type: ignore[no-untyped-def]
 def _edge_free(rb, ck, qa, qb, check_start, check_end, tight, sc):  # type: ignore[no-untyped-def]
     """The compiled motion check of qa -> qb (n,) [rad]; ``tight``: without the pad (see :func:`_rrt_connect`).
 
-    ck = (obstacles, d_s, tol, hit_margin, pad, lever, max_step); sc = (q, S, queue, stats):
+    ck = (obstacles, d_s, tol, hit_margin, pad [m], lever, max_step); sc = (q, S, queue, stats):
     stats[0] += 1 per edge, stats[1] += the samples evaluated.
     """
     origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius, plane_checked, plane_z, self_pairs = rb
-    ob, d_s, tol, hit_margin, pad, lever, max_step = ck
+    ob, d_s, tol, hit_margin, lever, max_step = ck[0], ck[1], ck[2], ck[3], ck[5], ck[6]
     q, S, queue, stats = sc
-    p = 0.0 if tight else pad
+    p = 0.0 if tight else 1.0
     v, _, used, _ = _motion_verdict(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius, plane_checked,
-                                    plane_z, self_pairs, ob, d_s + p, tol, hit_margin, p, lever, qa, qb, max_step,
+                                    plane_z, self_pairs, ob, d_s, tol, hit_margin, p, lever, qa, qb, max_step,
                                     check_start, check_end, q, S, queue)  # fmt: skip
     stats[0] += 1
     stats[1] += used
@@ -64,21 +64,27 @@ def _edge_free(rb, ck, qa, qb, check_start, check_end, tight, sc):  # type: igno
 
 @njit(cache=True, inline="always")
 def _padded_free(rb, ck, x, sc):  # type: ignore[no-untyped-def]
-    """x (n,) [rad] is FREE with the padded check."""
+    """x (n,) [rad] is FREE with every clearance ``pad`` [m] to spare: no edge from it needs more.
+
+    Along an edge a clearance shrinks by at most rate / (2 n) <= max_step / 2 within half a
+    sample spacing (:func:`planner.collision.sweep._rates`), and pad = max_step / 2.
+    """
     ob, d_s, tol, hit_margin, pad = ck[0], ck[1], ck[2], ck[3], ck[4]
     S, stats = sc[1], sc[3]
-    v, _ = _config_verdict(*rb, ob, d_s + pad, tol, hit_margin, pad, x, S)
+    v, _ = _config_verdict(
+        *rb, ob, d_s, tol, hit_margin, (pad, np.ones(rb[2].shape[0]), np.ones(rb[9].shape[0]), 0.0), x, S
+    )
     stats[1] += 1
     return v == FREE
 
 
 @njit(cache=True)
-def _extend(rb, ck, step_rad, T, P, tight, count, a, x, sc, new):  # type: ignore[no-untyped-def]
+def _extend(rb, ck, step_rad, T, P, tight, count, a, x, x_tight, sc, new):  # type: ignore[no-untyped-def]
     """One step of tree a towards x (n,): 0 trapped, 1 advanced, 2 reached x; the node goes to ``new``.
 
     T (2, N, n) nodes, P (2, N) parents, tight (2, N) bool, count (2,); the new node's index
-    is count[a] - 1. An edge from a tight node is checked without the pad, and its new node
-    is tight unless the padded check finds it FREE.
+    is count[a] - 1. An edge from a tight node, or reaching x when x is tight (``x_tight``),
+    is checked without the pad, and the new node is tight unless :func:`_padded_free`.
     """
     if count[a] >= T.shape[1]:
         return 0
@@ -87,12 +93,13 @@ def _extend(rb, ck, step_rad, T, P, tight, count, a, x, sc, new):  # type: ignor
     f = 1.0 if reached else step_rad / d
     for j in range(x.shape[0]):
         new[j] = T[a, near, j] + f * (x[j] - T[a, near, j])
-    if not _edge_free(rb, ck, T[a, near], new, False, True, tight[a, near], sc):
+    unpadded = tight[a, near] or (reached and x_tight)
+    if not _edge_free(rb, ck, T[a, near], new, False, not (reached and x_tight), unpadded, sc):
         return 0
     i = count[a]
     T[a, i] = new
     P[a, i] = near
-    tight[a, i] = tight[a, near] and not _padded_free(rb, ck, new, sc)
+    tight[a, i] = (reached and x_tight) or not _padded_free(rb, ck, new, sc)
     count[a] += 1
     return 2 if reached else 1
 
@@ -137,7 +144,9 @@ def _shortcut(rb, ck, path, m, tries, sc):  # type: ignore[no-untyped-def]
         shift = 2 - (j - i)  # path[:i+1], a, b, path[j+1:]: j - i vertices out, 2 in
         if m + shift > path.shape[0]:
             continue
-        if not _edge_free(rb, ck, a, b, True, True, False, sc):
+        if not (_padded_free(rb, ck, a, sc) and _padded_free(rb, ck, b, sc)):
+            continue
+        if not _edge_free(rb, ck, a, b, False, False, False, sc):
             continue
         if shift < 0:
             for k in range(j + 1, m):
@@ -200,20 +209,25 @@ def _rrt_connect(rb, ck, lower, upper, start, goals, step_rad, goal_bias, max_it
     new = np.empty(n)
     a = 0
     for it in range(max_iters):
+        x_tight = False
         if np.random.random() < goal_bias:
             if a == 0:
-                x[:] = T[1, np.random.randint(0, G)]
+                g = np.random.randint(0, G)
+                x[:] = T[1, g]
+                x_tight = tight[1, g]
             else:
                 x[:] = start
+                x_tight = tight[0, 0]
         else:
             for j in range(n):
                 x[j] = lower[j] + np.random.random() * (upper[j] - lower[j])
-        if _extend(rb, ck, step_rad, T, P, tight, count, a, x, sc, new) != 0:
+        if _extend(rb, ck, step_rad, T, P, tight, count, a, x, x_tight, sc, new) != 0:
             b = 1 - a
             target = new.copy()
+            target_tight = tight[a, count[a] - 1]
             r = 0
             while True:
-                r = _extend(rb, ck, step_rad, T, P, tight, count, b, target, sc, new)
+                r = _extend(rb, ck, step_rad, T, P, tight, count, b, target, target_tight, sc, new)
                 if r != 1:
                     break
             if r == 2:
