@@ -68,7 +68,8 @@ def _rate(count: int, fn) -> float:  # type: ignore[no-untyped-def]
 
 def _free_motions(robot, ob: ObstacleSet, n: int, rng: np.random.Generator, checker: FclChecker):  # type: ignore[no-untyped-def]
     """(Q0, Q1) (n, 6) [rad]: free 1 rad motions between free configurations (exact walk)."""
-    Q0, Q1 = [], []
+    Q0: list[np.ndarray] = []
+    Q1: list[np.ndarray] = []
     while len(Q0) < n:
         q0 = rng.uniform(-np.pi, np.pi, (256, 6))
         d = rng.normal(size=(256, 6))

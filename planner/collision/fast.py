@@ -157,7 +157,9 @@ def _verdict(S, half_len, cap_radius, plane_checked, plane_z, self_pairs, ob, sa
     for k in range(K):
         hk, rk = half_len[k], cap_radius[k]
         for m in range(M):
-            v, c = _obstacle_pair(S, k, m, hk, rk, ob, safety + pad / inv_cap[k], tol, hit_margin, want / inv_cap[k])
+            v, c = _obstacle_pair(
+                S, k, m, hk, rk, ob, safety + pad / inv_cap[k], tol, hit_margin, want / inv_cap[k]
+            )
             if v == COLLIDING:
                 return COLLIDING, 0.0
             if v == AMBIGUOUS:
@@ -273,9 +275,9 @@ def fast_classify(
     args = _robot_args(robot)
     use_threads = Q.shape[0] >= PARALLEL_MIN if parallel is None else bool(parallel)
     if use_threads:
-        _batch_parallel(*args, ob.packed, d_s, TOL_M, HIT_MARGIN_M, Q, out)
+        _batch_parallel(*args, ob.packed, d_s, TOL_M, HIT_MARGIN_M, Q, out)  # type: ignore[call-arg]
     else:
-        _batch_range(*args, ob.packed, d_s, TOL_M, HIT_MARGIN_M, Q, out, 0, Q.shape[0])
+        _batch_range(*args, ob.packed, d_s, TOL_M, HIT_MARGIN_M, Q, out, 0, Q.shape[0])  # type: ignore[call-arg]
     return out
 
 

@@ -188,7 +188,7 @@ def fast_motions(
     used = np.empty(N, dtype=np.int64)
     samples = np.empty(N, dtype=np.int64)
     _motions_batch(*_robot_args(robot), ob.packed, check_safety(safety), TOL_M, HIT_MARGIN_M,
-                   robot_arrays(robot).lever, Q0, Q1, _check_step(max_step_m), status, used, samples)  # fmt: skip
+                   robot_arrays(robot).lever, Q0, Q1, _check_step(max_step_m), status, used, samples)  # type: ignore[call-arg]  # fmt: skip
     return status, used, samples
 
 

@@ -71,7 +71,7 @@ def _padded_free(rb, ck, x, sc):  # type: ignore[no-untyped-def]
     """
     ob, d_s, tol, hit_margin, pad = ck[0], ck[1], ck[2], ck[3], ck[4]
     S, stats = sc[1], sc[3]
-    v, _ = _config_verdict(
+    v, _ = _config_verdict(  # type: ignore[call-arg]
         *rb, ob, d_s, tol, hit_margin, (pad, np.ones(rb[2].shape[0]), np.ones(rb[9].shape[0]), 0.0), x, S
     )
     stats[1] += 1

@@ -153,11 +153,16 @@ def rrt_connect(
     ch = checker if checker is not None else FclChecker(robot)
     if not (_in_bounds(robot, start) and free_config(robot, start, ob, d_s, ch)):
         return RRTResult(False, None, "the start configuration collides or is out of bounds", _ms(t0))
+    given = len(G)
     G = G[_in_bounds(robot, G)]
     G = np.ascontiguousarray(G[fast_free(robot, G, ob, d_s, ch, parallel=False)]) if len(G) else G
     if len(G) == 0:
-        return RRTResult(False, None, f"none of the {np.shape(goals)[0] if np.ndim(goals) == 2 else 1} goal "
-                         "configurations is free (or within the joint limits)", _ms(t0))  # fmt: skip
+        return RRTResult(
+            False,
+            None,
+            f"none of the {given} goal configurations is free (or within the joint limits)",
+            _ms(t0),
+        )
     return _attempts(
         robot, start, G, ob, d_s, ch, opts, t0, t0 + float(time_limit_s), 0 if seed is None else int(seed)
     )
