@@ -15,6 +15,11 @@ every segment), both with a ``BUDGET_S`` budget. Times are wall times of the pla
 (the goal set chosen beforehand for both). Every path returned is then checked independently
 with :func:`benchmarks.compare.path_contacts` (fresh FCL checker, safety 0, samples at most
 1 cm of capsule motion apart): ``contacts`` counts the paths with a contact.
+
+Some generated problems have no solution (a goal set or a start in a pocket the person and
+the box close). ``success_rate`` counts every problem; ``success_rate_feasible`` only those
+with a known solution: a verified path from either planner within the budget, or from OMPL
+given ``FEASIBILITY_S``.
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from planner.omrm import free_candidates
 PROBLEMS = 60
 QUICK_PROBLEMS = 12
 BUDGET_S = 0.5
+FEASIBILITY_S = 5.0  # OMPL's budget on a problem no planner solved in BUDGET_S
 SAFETY_M = 0.02
 N_GOALS = 5
 SEED = 16
@@ -91,7 +97,9 @@ def problems(db: Any, count: int, seed: int = SEED) -> list[Problem]:
     return out
 
 
-def _ompl(db: Any, p: Problem, checker: FclChecker, seed: int) -> tuple[bool, float, np.ndarray | None]:
+def _ompl(
+    db: Any, p: Problem, checker: FclChecker, seed: int, budget_s: float = BUDGET_S
+) -> tuple[bool, float, np.ndarray | None]:
     from benchmarks.baselines import sampling as S
     from planner import fallback
 
@@ -99,7 +107,7 @@ def _ompl(db: Any, p: Problem, checker: FclChecker, seed: int) -> tuple[bool, fl
     validity = S.StateValidity(robot, p.obstacles, SAFETY_M, checker=checker)
     t0 = time.perf_counter()
     res = fallback.plan_joint_path(
-        p.q_start, p.goals, validity, lower=robot.lower, upper=robot.upper, time_limit_s=BUDGET_S,
+        p.q_start, p.goals, validity, lower=robot.lower, upper=robot.upper, time_limit_s=budget_s,
         motion_check=lambda a, b: motion_free(robot, a, b, p.obstacles, SAFETY_M, 0.01, checker)[0], seed=seed,
     )  # fmt: skip
     return res.ok, (time.perf_counter() - t0) * 1e3, res.path
@@ -114,12 +122,16 @@ def _compiled(db: Any, p: Problem, checker: FclChecker, seed: int) -> tuple[bool
     return res.ok, (time.perf_counter() - t0) * 1e3, res.path
 
 
-def _summary(prefix: str, rows: list[tuple[bool, float, np.ndarray | None]], contacts: list[bool]) -> dict:
+def _summary(
+    prefix: str, rows: list[tuple[bool, float, np.ndarray | None]], contacts: list[bool], feasible: list[bool]
+) -> dict:
     ok = [r for r in rows if r[0]]
+    solved_feasible = sum(r[0] for r, f in zip(rows, feasible, strict=True) if f)
     times = np.array([r[1] for r in ok]) if ok else np.array([np.nan])
     lengths = np.array([path_length(r[2]) for r in ok]) if ok else np.array([np.nan])
     return {
         f"{prefix}success_rate": len(ok) / len(rows),
+        f"{prefix}success_rate_feasible": solved_feasible / max(sum(feasible), 1),
         f"{prefix}time_ms_median": float(np.median(times)),
         f"{prefix}time_ms_p99": float(np.percentile(times, 99)),
         f"{prefix}time_ms_all_median": float(np.median([r[1] for r in rows])),
@@ -159,9 +171,15 @@ def run(quick: bool = False) -> dict:
                 out.append(c.obstacle or c.self_or_plane)
         return out
 
-    metrics = _summary("", fast_rows, contacts(fast_rows))
-    metrics.update(_summary("ompl_", ompl_rows, contacts(ompl_rows)))
-    metrics.update(problems=count, budget_ms=BUDGET_S * 1e3, safety_m=SAFETY_M, goals_per_problem=N_GOALS,
+    # A verified path proves a problem feasible; where neither planner found one in the budget,
+    # OMPL gets FEASIBILITY_S more.
+    feasible = [
+        f[0] or o[0] or _ompl(db, p, checker, SEED + 1000 + p.index, FEASIBILITY_S)[0]
+        for p, f, o in zip(probs, fast_rows, ompl_rows, strict=True)
+    ]
+    metrics = _summary("", fast_rows, contacts(fast_rows), feasible)
+    metrics.update(_summary("ompl_", ompl_rows, contacts(ompl_rows), feasible))
+    metrics.update(problems=count, feasible_problems=int(sum(feasible)), feasibility_budget_ms=FEASIBILITY_S * 1e3, budget_ms=BUDGET_S * 1e3, safety_m=SAFETY_M, goals_per_problem=N_GOALS,
                    setup_s=setup_s, compile_s=compile_s)  # fmt: skip
     return {"suite": "fallback", "metrics": metrics}
 

@@ -29,9 +29,13 @@ def _sincos_many(x):  # type: ignore[no-untyped-def]
 
 @njit(cache=False)
 def _place_many(origins, axes, cap_frame, cap_a, cap_b, Q):  # type: ignore[no-untyped-def]
-    out = np.empty((Q.shape[0], cap_frame.shape[0], 9))
+    K = cap_frame.shape[0]
+    out = np.empty((Q.shape[0], K, 9))
+    no = np.zeros(K, dtype=np.bool_)
     for i in range(Q.shape[0]):
-        _place_soa(origins, axes, cap_frame, cap_a, cap_b, Q[i], out[i])
+        _place_soa(
+            origins, axes, cap_frame, cap_a, cap_b, Q[i], out[i], no, np.zeros(K), 0.0, 0.0, np.ones(K)
+        )
     return out
 
 

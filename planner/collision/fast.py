@@ -199,7 +199,10 @@ def _metres(K, P, pad):  # type: ignore[no-untyped-def]
 def _config_verdict(origins, axes, cap_frame, cap_a, cap_b, half_len, cap_radius, plane_checked, plane_z,
                     self_pairs, ob, safety, tol, hit_margin, mv, q, S):  # type: ignore[no-untyped-def]  # fmt: skip
     """(verdict, margin) of configuration q (n,) [rad]; S (K, 9) scratch; ``mv`` as :func:`_verdict`."""
-    _place_soa(origins, axes, cap_frame, cap_a, cap_b, q, S)
+    if not _place_soa(
+        origins, axes, cap_frame, cap_a, cap_b, q, S, plane_checked, cap_radius, plane_z, mv[0], mv[1]
+    ):
+        return COLLIDING, 0.0  # below the mounting plane: the rest of the chain is not placed
     return _verdict(
         S, half_len, cap_radius, plane_checked, plane_z, self_pairs, ob, safety, tol, hit_margin, mv
     )

@@ -72,11 +72,14 @@ def _emit(S, k, cap_a, cap_b, r00, r01, r02, r10, r11, r12, r20, r21, r22, t0, t
 
 
 @njit(cache=True, inline="always")
-def _place_soa(origins, axes, cap_frame, cap_a, cap_b, q, S):  # type: ignore[no-untyped-def]
-    """S (K, 9) [m] = each capsule's axis ends a, b and midpoint for q (n,) [rad].
+def _place_soa(origins, axes, cap_frame, cap_a, cap_b, q, S, low, cap_radius, floor_z, pad, inv_rate):  # type: ignore[no-untyped-def]
+    """S (K, 9) [m] = each capsule's axis ends a, b and midpoint for q (n,) [rad]; False at a low capsule.
 
     The chain's frame is kept in 12 scalars (no frame array), capsules are placed as their
     frame is reached (``cap_frame`` ascending, as :class:`planner.robot.RobotModel` orders them).
+    A capsule k with ``low[k]`` whose lowest point (radius ``cap_radius[k]`` below its axis)
+    is below ``floor_z + pad / inv_rate[k]`` [m] stops the placement at once (returns False:
+    the rest of S is not written); True when every capsule is placed.
     """
     K = cap_frame.shape[0]
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
@@ -84,6 +87,8 @@ def _place_soa(origins, axes, cap_frame, cap_a, cap_b, q, S):  # type: ignore[no
     k = 0
     while k < K and cap_frame[k] == 0:
         _emit(S, k, cap_a, cap_b, r00, r01, r02, r10, r11, r12, r20, r21, r22, t0, t1, t2)
+        if low[k] and min(S[k, 2], S[k, 5]) - cap_radius[k] < floor_z + pad / inv_rate[k]:
+            return False
         k += 1
     for j in range(origins.shape[0]):
         s, c = _sincos(q[j])
@@ -127,4 +132,7 @@ def _place_soa(origins, axes, cap_frame, cap_a, cap_b, q, S):  # type: ignore[no
             )
         while k < K and cap_frame[k] == j + 1:
             _emit(S, k, cap_a, cap_b, r00, r01, r02, r10, r11, r12, r20, r21, r22, t0, t1, t2)
+            if low[k] and min(S[k, 2], S[k, 5]) - cap_radius[k] < floor_z + pad / inv_rate[k]:
+                return False
             k += 1
+    return True

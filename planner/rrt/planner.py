@@ -3,7 +3,8 @@
 :func:`rrt_connect` checks the start and the goals exactly (layer (a), then FCL), runs the
 compiled planner (:mod:`planner.rrt.kernel`) in attempts of growing iteration budgets (each a
 fresh pair of trees and its own seed; numba code cannot read the clock, so the budget of the
-next attempt is sized from the measured cost of the previous ones), and verifies every edge
+next attempt is sized from the measured cost of the previous one, which grows about with
+the square of the iterations: each finds neighbours by brute force), and verifies every edge
 of the path it returns with the exact motion check :func:`planner.collision.motion_free`. A
 path the exact check rejects is never returned: the next attempt runs instead.
 
@@ -51,7 +52,7 @@ class RRTOptions:
 
     step_rad: float = 1.0
     goal_bias: float = 0.1
-    shortcut_tries: int = 64
+    shortcut_tries: int = 16
     max_step_m: float = 0.01
 
     def __post_init__(self) -> None:
@@ -204,13 +205,13 @@ def _attempts(
     pad = 0.5 * opts.max_step_m
     rb = _robot_args(robot)
     lever = robot_arrays(robot).lever
-    iters, total, k, per_iter_s = FIRST_ITERS, 0, 0, 0.0
+    iters, total, k, last_s, last_iters = FIRST_ITERS, 0, 0, 0.0, 0
     stats = np.zeros(2, dtype=np.int64)
     reason = "no attempt fitted in the time budget"
     while True:
         left = deadline - time.perf_counter()
-        if per_iter_s > 0.0:
-            iters = min(iters, int(left / per_iter_s))
+        if last_s > 0.0 and left > 0.0:  # brute-force neighbours: an attempt's cost grows ~ iterations^2
+            iters = min(iters, int(last_iters * math.sqrt(left / last_s)))
         if left <= 0.0 or iters < 16:
             return RRTResult(False, None, reason, _ms(t0), None, k, total, int(stats[0]), int(stats[1]))
         nodes = NODES_PER_ITER * iters + len(G) + 1
@@ -221,9 +222,8 @@ def _attempts(
             rb, ck, robot.lower, robot.upper, start, G, opts.step_rad, opts.goal_bias, iters, nodes,
             opts.shortcut_tries, k == 0, seed + k, path, stats,
         )  # fmt: skip
-        spent = time.perf_counter() - ta
+        last_s, last_iters = time.perf_counter() - ta, max(int(used), 1)
         k, total = k + 1, total + int(used)
-        per_iter_s = max(per_iter_s, spent / max(int(used), 1))
         if outcome == OK:
             P = np.ascontiguousarray(path[:m])
             bad = next((i for i in range(m - 1)
