@@ -33,6 +33,7 @@ import numpy as np
 
 from planner.collision import (
     FREE,
+    PARALLEL_MIN,
     FclChecker,
     ObstacleSet,
     classify,
@@ -84,7 +85,7 @@ def _free_motions(robot, ob: ObstacleSet, n: int, rng: np.random.Generator, chec
 
 def _configs(robot, ob: ObstacleSet, Q: np.ndarray, reps: int, n_fcl: int, checker: FclChecker) -> dict:  # type: ignore[no-untyped-def]
     fast_classify(robot, Q[:8], ob, SAFETY_M, parallel=False)  # load the kernels
-    fast_classify(robot, Q[:8], ob, SAFETY_M, parallel=True)
+    fast_classify(robot, Q[:PARALLEL_MIN], ob, SAFETY_M, parallel=True)
     classify(robot, Q[:8], ob, SAFETY_M)
     single, threads, exact, layer_a, fcl = [], [], [], [], []
     sub = Q[:n_fcl]

@@ -3,7 +3,8 @@
 One compiled pass per configuration: the chain (sin/cos once per joint), the capsule axis
 segments into a small structure-of-arrays scratch ``S`` (K, 9) = (a, b, midpoint) [m], then
 
-1. the mounting plane (exact, as :func:`planner.collision.classify`),
+1. the mounting plane (exact, as :func:`planner.collision.classify`), checked as each capsule
+   is placed: a capsule below it ends the pass before the rest of the chain is computed,
 2. every capsule-obstacle pair: a bounding-sphere bound (|mid_k - c_m| - h_k - bound_m, with
    h_k the half length of capsule k), for boxes the slab bound
    sqrt(sum_i g_i^2) (g_i = the smallest excess of |l_i| over the half extent along the
@@ -11,7 +12,8 @@ segments into a small structure-of-arrays scratch ``S`` (K, 9) = (a, b, midpoint
    to its slabs, and a sum's minimum is at least the sum of the minima), for capsules the
    midpoint's distance to the obstacle's axis (less h_k), then for spheres and capsules the
    exact closed form; a pair these cannot prove free goes to layer (a)'s
-   ``_pair_bounds`` with its cutoffs and margins,
+   ``_pair_bounds`` with its cutoffs and margins (a motion check asks for more than a proof:
+   the next bound is tried while the pair's margin would skip few samples),
 3. the self pairs: a bounding-sphere bound, the shorter capsule's midpoint against the other
    axis (less the half length), then the exact segment distance.
 
@@ -257,13 +259,15 @@ def fast_classify(
     obstacle_set: ObstacleSet | Iterable[Obstacle],
     safety: float,
     *,
-    parallel: bool | None = None,
+    parallel: bool = False,
 ) -> np.ndarray:
     """Verdicts (N,) int8 (FREE, COLLIDING, AMBIGUOUS) of configurations ``q`` (N, 6) [rad].
 
     The same verdicts as :func:`planner.collision.classify`, in one compiled pass per
-    configuration (FK inlined, early exit). ``parallel``: run on every numba thread (None:
-    for batches of at least ``PARALLEL_MIN``); False keeps it on the calling thread.
+    configuration (FK inlined, early exit). ``parallel``: run batches of at least
+    ``PARALLEL_MIN`` on every numba thread (prange over blocks); off by default, because
+    numba's default "workqueue" threading layer must not be entered from two Python threads
+    at once (a service plans on several); the planner's own calls stay on the calling thread.
 
     Args:
         robot: the robot model.
@@ -276,7 +280,7 @@ def fast_classify(
     d_s = check_safety(safety)
     out = np.empty(Q.shape[0], dtype=np.int8)
     args = _robot_args(robot)
-    use_threads = Q.shape[0] >= PARALLEL_MIN if parallel is None else bool(parallel)
+    use_threads = bool(parallel) and Q.shape[0] >= PARALLEL_MIN
     if use_threads:
         _batch_parallel(*args, ob.packed, d_s, TOL_M, HIT_MARGIN_M, Q, out)  # type: ignore[call-arg]
     else:
@@ -291,7 +295,7 @@ def fast_free(
     safety: float,
     checker: FclChecker | None = None,
     *,
-    parallel: bool | None = None,
+    parallel: bool = False,
 ) -> np.ndarray:
     """Exact verdicts (N,) bool of configurations ``q`` (N, 6) [rad]: True when free with ``safety``.
 

@@ -12,8 +12,9 @@ a van der Corput order, so a collision is usually found after a few samples), ea
 compiled verdict of :mod:`planner.collision.fast`. A FREE sample's margin c (each
 clearance divided by how fast it can shrink along this motion, see :func:`_rates`: a
 wrist pair only moves with the wrist joints, the base capsule never) proves the floor(c n)
-samples on each side free too, so those are skipped. The first sample that is not FREE ends the check: COLLIDING is final,
-AMBIGUOUS means only FCL can tell (:func:`fast_motion_free` then asks the exact walk).
+samples on each side free too, so those are skipped. The first sample that is not FREE
+ends the check: COLLIDING is final, AMBIGUOUS means only FCL can tell
+(:func:`fast_motion_free` then asks the exact walk).
 """
 
 from __future__ import annotations
