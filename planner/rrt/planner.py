@@ -42,6 +42,10 @@ NODES_PER_ITER = 4  # tree capacity per iteration of an attempt (a connect adds 
 class RRTOptions:
     """Settings of :func:`rrt_connect`.
 
+    The defaults were chosen on ``bench fallback``'s problems for the median time; more
+    ``shortcut_tries`` give shorter paths for a little more time (16: about 0.4 ms more, and
+    paths about 0.4 rad shorter at the median).
+
     Attributes:
         step_rad: longest tree edge [rad] (Euclidean in joint space).
         goal_bias: probability of sampling a goal (or the start, for the goal tree).
@@ -50,9 +54,9 @@ class RRTOptions:
             checked samples (the exact verification uses the same).
     """
 
-    step_rad: float = 1.0
-    goal_bias: float = 0.1
-    shortcut_tries: int = 16
+    step_rad: float = 1.5
+    goal_bias: float = 0.05
+    shortcut_tries: int = 4
     max_step_m: float = 0.01
 
     def __post_init__(self) -> None:
