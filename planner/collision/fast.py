@@ -121,7 +121,7 @@ def _obstacle_pair(S, k, m, hk, rk, ob, safety, tol, hit_margin, want):  # type:
         return (COLLIDING if lb < hit_below else AMBIGUOUS), 0.0
     lo, ub = _pair_bounds(
         S[k, 0], S[k, 1], S[k, 2], S[k, 3], S[k, 4], S[k, 5], m, kind, center, rot, half, radius, bound,
-        seg_a, seg_b, enough, hit_below,
+        seg_a, seg_b, free_at, hit_below,
     )  # fmt: skip
     lo = max(lo, lb)
     if ub < hit_below:
