@@ -56,7 +56,7 @@ from server.controller.remote import (
     RemoteTasks,
     RemoteWorld,
 )
-from server.errors import TaskConflict, error_body
+from server.errors import ServiceError, error_body
 from server.live.control import ControlLoop
 from server.live.driver import Driver, SimulatedArm
 from server.live.replay import ScenarioReplay
@@ -209,13 +209,13 @@ def _wire_viewer(viewer: Viewer, rt: Runtime) -> None:
             return
         try:
             rt.tasks.start(goal)  # the safety distance of the slider (OperatorInputs)
-        except (PlannerError, TaskConflict) as exc:
+        except (PlannerError, ServiceError) as exc:  # the controller process's refusals are ServiceErrors
             refused("start", exc)
 
     def replay(name: str) -> None:
         try:
             scenario = rt.replay.start(name)
-        except PlannerError as exc:
+        except (PlannerError, ServiceError) as exc:
             refused(f"replay of {name}", exc)
             return
         viewer.set_goal(np.array(scenario.goal))

@@ -184,4 +184,5 @@ def test_no_error_body_carries_a_stack_trace(monkeypatch: pytest.MonkeyPatch) ->
     for r in responses:
         assert r.status_code >= 400, r.request.url
         assert not TRACE_MARKERS.search(r.text), (r.request.method, r.request.url, r.text)
-        assert set(r.json()) <= {"error", "detail", "errors"}
+        # the documented extras only: validation errors, and where a point lies (OutsideWorkspace, InObstacle)
+        assert set(r.json()) <= {"error", "detail", "errors", "point", "workspace", "cell", "nearest_free"}

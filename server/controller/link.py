@@ -59,6 +59,7 @@ class ControllerLink:
         self._pending_lock = threading.Lock()
         self._next = 1
         self._listeners: list[Callable[[WorldSnapshot], None]] = []
+        self._world_lock = threading.Lock()
         self.latest: Publication | None = None
         self.world: WorldSnapshot | None = None
         self.ready: Ready | None = None
@@ -179,13 +180,6 @@ class ControllerLink:
                 f"the controller did not answer {method} within {CALL_TIMEOUT_S:g} s"
             ) from None
 
-    def send_nowait(self, method: str, *args: Any, **kwargs: Any) -> None:
-        """Call ``method`` without waiting for (or ever seeing) its answer; nothing when the controller is gone."""
-        try:
-            self._submit(method, args, kwargs).add_done_callback(lambda f: f.exception())
-        except ControllerUnavailable:
-            pass
-
     def subscribe(self, listener: Callable[[WorldSnapshot], None]) -> Callable[[], None]:
         """Call ``listener(snapshot)`` for every new world version published (in the reader thread)."""
         self._listeners.append(listener)
@@ -196,15 +190,26 @@ class ControllerLink:
 
         return unsubscribe
 
+    def observe_world(self, snap: WorldSnapshot | None) -> None:
+        """A world a call answered with: the mirror takes it when it is newer than the one it has."""
+        if snap is not None and (self.world is None or snap.version > self.world.version):
+            self._set_world(snap)
+
+    def _set_world(self, snap: WorldSnapshot) -> None:
+        with self._world_lock:
+            if self.world is not None and snap.version <= self.world.version:
+                return
+            self.world = snap
+        for listener in tuple(self._listeners):
+            try:
+                listener(snap)
+            except Exception:
+                log.exception("world listener failed")
+
     def _take(self, pub: Publication) -> None:
         self.latest = pub
         if pub.world is not None:
-            self.world = pub.world
-            for listener in tuple(self._listeners):
-                try:
-                    listener(pub.world)
-                except Exception:
-                    log.exception("world listener failed")
+            self._set_world(pub.world)
 
     def _read(self) -> None:
         """The reader thread: answers and publications until the pipe ends."""

@@ -52,12 +52,14 @@ class RemoteWorld:
         self, updates: Sequence[WorldUpdate]
     ) -> tuple[WorldSnapshot | None, tuple[PlannerError | None, ...]]:
         snap, errors = self._link.call("apply_each", list(updates))
+        self._link.observe_world(snap)  # the caller reads its own write
         return snap, self._errors(errors)
 
     async def apply_each_async(
         self, updates: Sequence[WorldUpdate]
     ) -> tuple[WorldSnapshot | None, tuple[PlannerError | None, ...]]:
         snap, errors = await self._link.call_async("apply_each", list(updates))
+        self._link.observe_world(snap)
         return snap, self._errors(errors)
 
     def apply(self, update: WorldUpdate) -> WorldSnapshot:
@@ -71,7 +73,7 @@ class RemoteWorld:
         return self.apply(WorldUpdate(full=obstacles, feed_stamp=feed_stamp))
 
     def upsert(self, obstacles: tuple[Obstacle, ...]) -> WorldSnapshot:
-        return self._link.call("world_upsert", obstacles)
+        return self._link.call("world_upsert", obstacles)  # answered after a fresh publication
 
     def remove(self, obstacle_id: str) -> WorldSnapshot:
         return self._link.call("world_remove", obstacle_id)
@@ -87,9 +89,12 @@ class RemoteState:
     def snapshot(self) -> StateSnapshot:
         return _publication(self._link).state
 
-    def record(self, kind: str, message: str, data: dict[str, Any] | None = None, **_: Any) -> None:
-        """Append a service event in the controller's ring (not waited for)."""
-        self._link.send_nowait("state_record", kind, message, data)
+    def record(self, kind: str, message: str, data: dict[str, Any] | None = None, **_: Any) -> int:
+        """Append a service event in the controller's ring; returns its id (the mirror holds it by then).
+
+        ``ControllerUnavailable`` when the controller is gone.
+        """
+        return self._link.call("state_record", kind, message, data)
 
 
 class RemoteOperator:

@@ -174,8 +174,8 @@ class ControllerService:
     def check_safety_floor(self, safety_distance: float) -> None:
         self.tasks.check_safety_floor(safety_distance)
 
-    def state_record(self, kind: str, message: str, data: dict | None = None) -> None:
-        self.state.record(kind, message, data)
+    def state_record(self, kind: str, message: str, data: dict | None = None) -> int:
+        return self.state.record(kind, message, data).id
 
     def control_stats(self) -> dict:
         return self.control.stats()
@@ -211,6 +211,10 @@ class ControllerService:
 CALLS = frozenset(
     name for name, fn in vars(ControllerService).items() if callable(fn) and not name.startswith("_")
 ) - {"publication", "close"}
+# Calls that change what the publication shows, answered after a fresh publication: the API reads
+# its own writes (a recorded event, a started task, a new safety distance) as soon as the call
+# returns. A feed batch (apply_each) answers with the world it made instead.
+CHANGES = CALLS - {"apply_each", "control_stats", "task_get", "task_list", "task_active", "replay_status"}
 
 
 class _Server:
@@ -255,6 +259,8 @@ class _Server:
                 raise AttributeError(f"no controller call {method!r}")
             value = getattr(self.service, method)(*args, **kwargs)
             reply: tuple = ("ret", rid, value)
+            if method in CHANGES:
+                self.send(("pub", self.service.publication(None)))
         except Exception as exc:
             code = status_for(exc)
             if code == 500:  # the traceback to the log, never into an answer

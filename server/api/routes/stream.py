@@ -20,6 +20,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from server.api.state_fanout import fanout_of
 from server.deps import RuntimeDep, WebSocketGuard
+from server.errors import ServiceError
 
 router = APIRouter()
 log = logging.getLogger(__name__)
@@ -48,7 +49,8 @@ async def state_stream(ws: WebSocket, rt: RuntimeDep) -> None:
                 client = f"{ws.client.host}:{ws.client.port}" if ws.client else "?"
                 message_text = f"/ws/state client {client} read nothing for {timeout:g} s: closed (1008)"
                 log.warning(message_text)
-                rt.state.record("client_closed", message_text, {"code": 1008, "client": client})
+                with contextlib.suppress(ServiceError):  # a controller process that is gone logs nothing
+                    rt.state.record("client_closed", message_text, {"code": 1008, "client": client})
                 # Bounded: a protocol that waits for room before the close frame would wait for ever.
                 await asyncio.wait_for(ws.close(code=1008, reason="client too slow"), timeout)
                 return
