@@ -7,7 +7,8 @@ order (``HybridPlanner.warm_up(reverse=True)``), so it compiles the kernels the 
 last while the service builds its database and compiles the ones it reaches first. Both write
 the same cache (numba writes each file whole, then renames it); each process loads what the
 other has saved by the time it gets there. The kernels' argument types do not depend on the
-database's resolution, so the coarse database's compilations are the service's.
+database's resolution, so the coarse database's compilations are the service's (it is saved and
+memory-mapped as the service's is: a read-only array is another type to numba).
 
 The child only ever writes numba's cache: it answers nothing, holds no port, and exits when it is
 done, when its parent goes away, or on SIGTERM (the service stops it once its own warm-up ends).
@@ -19,8 +20,10 @@ import argparse
 import os
 import subprocess
 import sys
+import tempfile
 import threading
 import time
+from pathlib import Path
 
 PRECOMPILE_STEP_DEG = 12.0  # coarse: built in about a second once its kernels are compiled
 PRECOMPILE_CELL_M = 0.02
@@ -63,12 +66,16 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.parent is not None:
         threading.Thread(target=_exit_with_parent, args=(args.parent,), daemon=True).start()
-    from planner import HybridPlanner, build_database, load_robot
+    from planner import HybridPlanner, build_database, load_database, load_robot
 
     robot = load_robot(args.robot)
-    database = build_database(robot, PRECOMPILE_STEP_DEG, PRECOMPILE_CELL_M)
-    HybridPlanner(robot, database).warm_up(reverse=True)
-    database.warm_up()
+    with tempfile.TemporaryDirectory(prefix="hybrid-planner-precompile-") as tmp:
+        # Saved and memory-mapped like the service's: numba types a read-only array apart from a
+        # writable one, so kernels compiled on the in-memory database would not be the service's.
+        path = build_database(robot, PRECOMPILE_STEP_DEG, PRECOMPILE_CELL_M).save(Path(tmp) / "coarse.hpdb")
+        database = load_database(path, robot, warm_up=False)
+        HybridPlanner(robot, database).warm_up(reverse=True)
+        database.warm_up()
     return 0
 
 

@@ -118,6 +118,13 @@ class Settings(BaseSettings):
         description="POST /path and /reconfigure computed at once; default: one worker process per core "
         "(planning=thread: 1, since a thread holds the interpreter lock)",
     )
+    planning_nice: int = Field(
+        default=5,
+        ge=0,
+        le=19,
+        description="how much the planning worker processes lower their priority: on contended cores the "
+        "controller and the API's I/O (feed, /health, WebSockets) run first",
+    )
     planning_queue: int = Field(
         default=32,
         ge=1,

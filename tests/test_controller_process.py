@@ -338,9 +338,12 @@ def test_a_full_pool_answers_429_with_retry_after_and_a_dead_worker_503_then_rec
 
         os.kill(pid, signal.SIGKILL)
         assert _wait_gone(pid, 5.0)
-        time.sleep(0.2)  # the pool notices
-        r = httpx.post(f"{srv.url}/path", json=PATH, timeout=60)
-        assert r.status_code == 503 and r.json()["error"] == "PlanningWorkerDied", r.text
-        r = httpx.post(f"{srv.url}/path", json=PATH, timeout=120)
-        assert r.status_code == 200, r.text  # the pool was replaced
+        answers = []
+        deadline = time.monotonic() + 60.0
+        while (not answers or answers[-1].status_code != 200) and time.monotonic() < deadline:
+            answers.append(httpx.post(f"{srv.url}/path", json=PATH, timeout=120))
+        assert answers[0].status_code == 503 and answers[0].json()["error"] == "PlanningWorkerDied"
+        # then a replacement answers (rarely a second 503 first, never anything else)
+        assert answers[-1].status_code == 200 and len(answers) <= 3, [a.text for a in answers]
+        assert all(a.status_code == 200 or a.json()["error"] == "PlanningWorkerDied" for a in answers)
         assert pool.pids() and pid not in pool.pids()

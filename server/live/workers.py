@@ -10,8 +10,8 @@ viewer never wait for its interpreter lock, and two requests compute on two core
 Either way a pool holds at most ``settings.planning_queue`` requests (computing or waiting);
 one more is refused at once with :class:`~server.errors.PlanningBusy` (429, ``Retry-After``),
 never queued without bound. A request whose client left before its turn is dropped from the
-queue (its cancellation cancels the queued job). A worker that dies (it should not) is replaced
-with the whole pool: the requests it was computing answer 503.
+queue; one whose worker is computing leaves it to finish (the answer is dropped). A worker that
+dies (it should not) is replaced: the request it was computing answers 503.
 
 The jobs are :mod:`server.live.oneshot`'s functions by name (:data:`JOBS`); a worker answers
 ``(200, json)`` or ``(status, error body)`` as ``server.errors`` maps the exception.
@@ -23,11 +23,12 @@ import asyncio
 import logging
 import multiprocessing
 import os
+import signal
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import Executor, ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import Executor
+from multiprocessing.connection import Connection
 from typing import Any
 
 from fastapi import Response
@@ -54,10 +55,17 @@ def _exit_with_parent(parent: int) -> None:
     os._exit(3)  # the API process is gone: a worker must not outlive it
 
 
-def _init_worker(robot: str, db_path: str, grid: GridSpec, warm_up: bool, parent: int) -> None:
-    """A worker process's start: its planner on the shared database file (the kernels from numba's cache)."""
+def _init_worker(robot: str, db_path: str, grid: GridSpec, warm_up: bool, parent: int, nice: int) -> None:
+    """A worker process's start: its planner on the shared database file (the kernels from numba's cache).
+
+    It lowers its own priority by ``nice`` first (always allowed): when the cores are contended the
+    controller and the API's I/O (the feed, /health, the WebSockets) run before planning.
+    """
     global _planner
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a terminal's Ctrl-C is the API's to handle
     threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
+    if nice > 0:
+        os.nice(nice)
     model = load_robot(robot)
     _planner = HybridPlanner(model, load_database(db_path, model, warm_up=warm_up), grid)
     if warm_up:
@@ -75,10 +83,6 @@ def _run(job: str, args: tuple) -> tuple[int, Any]:
             log.exception("planning job %s failed", job)
             return code, INTERNAL_ERROR
         return code, error_body(exc)
-
-
-def _ready() -> int:
-    return os.getpid()
 
 
 class _Bounded:
@@ -126,72 +130,142 @@ class ThreadPlanning:
         self._pool.shutdown(wait=False, cancel_futures=True)  # a plan in progress ends on its own
 
 
+def _serve(conn: Connection, *init: Any) -> None:
+    """A worker process: :func:`_init_worker`, ``ready``, then one answer per request until end of file."""
+    _init_worker(*init)
+    try:
+        conn.send(("ready", os.getpid()))
+        while True:
+            job, args = conn.recv()
+            conn.send(_run(job, args))
+    except (EOFError, OSError):
+        return  # the API closed its end (it stopped, or it is gone): stop
+
+
+class _Worker:
+    """One worker process and the API's end of its pipe."""
+
+    def __init__(self, ctx: Any, init: tuple, name: str):
+        self.conn, child = ctx.Pipe(duplex=True)
+        self.process = ctx.Process(target=_serve, args=(child, *init), name=name, daemon=True)
+        self.process.start()
+        child.close()
+
+
+def _died() -> RemoteError:
+    return RemoteError(
+        503,
+        {"error": "PlanningWorkerDied", "detail": "a planning worker process died; it was replaced: retry"},
+    )
+
+
 class ProcessPlanning:
-    """A pool of worker processes, each with a planner on the database file at ``db_path``."""
+    """A pool of worker processes, each with a planner on the database file at ``db_path``.
+
+    Each worker has a pipe of its own, read by the event loop itself (``add_reader``): a request is
+    one pickled message each way, with no thread between the loop and the worker. Idle workers
+    wait in a queue; a request takes one, or waits for one.
+    """
 
     def __init__(
-        self, robot: str, db_path: str, grid: GridSpec, workers: int, *, name: str, limit: int, warm_up: bool
+        self,
+        robot: str,
+        db_path: str,
+        grid: GridSpec,
+        workers: int,
+        *,
+        name: str,
+        limit: int,
+        warm_up: bool,
+        nice: int = 0,
     ) -> None:
         self.kind = "process"
         self.workers = workers
+        self.name = name
         self._bound = _Bounded(name, limit)
-        self._args = (robot, db_path, grid, warm_up, os.getpid())
-        self._lock = threading.Lock()
-        self._pool = self._new_pool()
+        self._init = (robot, db_path, grid, warm_up, os.getpid(), nice)
+        self._ctx = multiprocessing.get_context("spawn")  # never fork a process with threads
+        self._all: list[_Worker] = []
+        self._idle: asyncio.Queue[_Worker] | None = None
 
-    def _new_pool(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(
-            self.workers,
-            mp_context=multiprocessing.get_context("spawn"),  # never fork a process with threads
-            initializer=_init_worker,
-            initargs=self._args,
-        )
+    def _spawn(self) -> _Worker:
+        return _Worker(self._ctx, self._init, f"hybrid-planner-{self.name}")
 
     def start(self) -> None:
-        """Start every worker now (each loads the planner), not on the first requests."""
-        for _ in range(self.workers):
-            self._pool.submit(_ready)
+        """Start every worker now (each loads its planner in the background), not on the first requests."""
+        self._all = [self._spawn() for _ in range(self.workers)]
+
+    def _queue(self) -> asyncio.Queue[_Worker]:
+        if self._idle is None:  # made on the event loop that serves the requests
+            self._idle = asyncio.Queue()
+            for w in self._all:
+                self._idle.put_nowait(w)
+        return self._idle
 
     async def run(self, job: str, *args: Any) -> Response:
         self._bound.admit()
-        pool = self._pool
         try:
-            status, out = await asyncio.get_running_loop().run_in_executor(pool, _run, job, args)
-        except BrokenProcessPool:
-            self._replace(pool)
-            raise RemoteError(
-                503,
-                {
-                    "error": "PlanningWorkerDied",
-                    "detail": "a planning worker process died; the pool was restarted: retry",
-                },
-            ) from None
+            idle = self._queue()
+            worker = await idle.get()
+            status, out = await self._ask(worker, idle, (job, args))
         finally:
             self._bound.done()
         if status != 200:
             raise RemoteError(status, out)
         return Response(out, media_type="application/json")
 
-    def _replace(self, broken: ProcessPoolExecutor) -> None:
-        with self._lock:
-            if self._pool is broken:
-                log.error("a planning worker process died: restarting the pool")
-                broken.shutdown(wait=False, cancel_futures=True)
-                self._pool = self._new_pool()
-                self.start()
+    async def _ask(self, worker: _Worker, idle: asyncio.Queue[_Worker], message: tuple) -> tuple[int, Any]:
+        """Send ``message`` to ``worker`` and await its answer; the worker goes back to ``idle`` after it.
 
-    def _processes(self) -> list[Any]:
-        return list((getattr(self._pool, "_processes", None) or {}).values())  # the executor's own
+        A caller that gives up (its client left) leaves the worker to finish: its answer is read and
+        dropped, then the worker is idle again.
+        """
+        loop = asyncio.get_running_loop()
+        answer: asyncio.Future[tuple[int, Any]] = loop.create_future()
+        fd = worker.conn.fileno()
+
+        def readable() -> None:
+            try:
+                reply = worker.conn.recv()
+            except (EOFError, OSError):
+                loop.remove_reader(fd)
+                idle.put_nowait(self._replace(worker))
+                if not answer.done():
+                    answer.set_exception(_died())
+                return
+            if reply[0] == "ready":  # the worker's first message, once it has loaded
+                return
+            loop.remove_reader(fd)
+            idle.put_nowait(worker)
+            if not answer.done():
+                answer.set_result(reply)
+
+        loop.add_reader(fd, readable)
+        try:
+            worker.conn.send(message)
+        except (OSError, EOFError, ValueError):
+            loop.remove_reader(fd)
+            idle.put_nowait(self._replace(worker))
+            raise _died() from None
+        return await answer
+
+    def _replace(self, dead: _Worker) -> _Worker:
+        log.error("a planning worker process (%s) died: starting another", dead.process.pid)
+        dead.conn.close()
+        dead.process.join(1.0)
+        new = self._spawn()
+        self._all = [new if w is dead else w for w in self._all]
+        return new
 
     def pids(self) -> list[int]:
-        return [p.pid for p in self._processes() if p.pid is not None]
+        return [w.process.pid for w in self._all if w.process.pid is not None]
 
     def shutdown(self) -> None:
-        """Stop the workers (a job in progress is abandoned: its client gets no answer)."""
-        processes = self._processes()
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        for p in processes:
-            p.join(5.0)
-            if p.is_alive():
-                p.terminate()
-                p.join(2.0)
+        """Stop the workers (end of file on their pipes; a job in progress is abandoned)."""
+        for w in self._all:
+            w.conn.close()
+        for w in self._all:
+            w.process.join(5.0)
+            if w.process.is_alive():
+                w.process.terminate()
+                w.process.join(2.0)
