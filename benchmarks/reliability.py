@@ -77,7 +77,7 @@ PROBE_HZ = 20.0  # GET /health beside the clients: the floor of a request's late
 IDLE_S = 10.0  # the probe alone against the idle service first (no feed, no task, no client)
 SOAK_SAMPLE_S = 5.0
 SOAK_WARM_UP_S = 60.0
-REPORT = Path(__file__).resolve().parents[2] / "RELIABILITY.md"
+REPORT = Path(__file__).resolve().parents[1] / "RELIABILITY.md"  # the repository root
 START, END = "<!-- figures:start -->", "<!-- figures:end -->"
 SOAK_START, SOAK_END = "<!-- soak:start -->", "<!-- soak:end -->"
 
