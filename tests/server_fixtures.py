@@ -7,6 +7,8 @@ database itself is built once per process (``functools.cache``), however many mo
 from __future__ import annotations
 
 import functools
+import os
+import time
 from typing import Any
 
 import pytest
@@ -34,6 +36,27 @@ def small_database() -> ConfigurationDatabase:
 @pytest.fixture(scope="session")
 def small_db() -> ConfigurationDatabase:
     return small_database()
+
+
+def process_alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie, exited but not yet reaped, counts as gone; Linux /proc)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def wait_gone(pid: int, seconds: float) -> bool:
+    """Wait up to ``seconds`` for ``pid`` to be gone; True when it is."""
+    end = time.monotonic() + seconds
+    while process_alive(pid) and time.monotonic() < end:
+        time.sleep(0.05)
+    return not process_alive(pid)
 
 
 def make_app(**settings: Any) -> FastAPI:

@@ -21,25 +21,13 @@ import httpx
 import numpy as np
 import pytest
 import websockets
-from server_fixtures import PAPER_START_Q, SMALL_STEP_DEG, make_app
+from server_fixtures import PAPER_START_Q, SMALL_STEP_DEG, make_app, process_alive, wait_gone
 
 from benchmarks.harness import ServerThread, ServiceProcess, port_is_free
 from planner import ensure_database
 
 GOAL = [0.42, 0.40, 0.26]
 STALE_MS = 200.0
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
 
 
 def _descendants(pid: int) -> list[int]:
@@ -59,13 +47,6 @@ def _descendants(pid: int) -> list[int]:
         out += kids
         frontier += kids
     return out
-
-
-def _wait_gone(pid: int, seconds: float) -> bool:
-    end = time.monotonic() + seconds
-    while _alive(pid) and time.monotonic() < end:
-        time.sleep(0.05)
-    return not _alive(pid)
 
 
 @pytest.fixture()
@@ -92,7 +73,7 @@ def _state_q(url: str) -> np.ndarray:
 def test_the_control_loop_runs_in_another_process_that_health_reports(srv: ServerThread) -> None:
     h = httpx.get(f"{srv.url}/health").json()
     c = h["controller"]
-    assert c["mode"] == "process" and c["pid"] != os.getpid() and _alive(c["pid"])
+    assert c["mode"] == "process" and c["pid"] != os.getpid() and process_alive(c["pid"])
     assert "niceness" in c["priority"] and c["api_link"] is None
     # the arm's state streams from the controller: a task started over HTTP moves it
     q0 = _state_q(srv.url)
@@ -192,7 +173,7 @@ def test_bad_frames_change_nothing_across_the_boundary(srv: ServerThread) -> Non
 def test_a_dead_controller_turns_health_503_and_refuses_commands(srv: ServerThread) -> None:
     pid = httpx.get(f"{srv.url}/health").json()["controller"]["pid"]
     os.kill(pid, signal.SIGKILL)
-    assert _wait_gone(pid, 5.0)
+    assert wait_gone(pid, 5.0)
     deadline = time.monotonic() + 5.0
     while httpx.get(f"{srv.url}/health").status_code != 503 and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -253,7 +234,7 @@ def test_a_killed_api_process_leaves_no_controller_and_sigterm_stops_both(env: d
         assert pid in children and len(children) >= 3  # the controller and the planning workers
         os.kill(svc._proc.pid, signal.SIGKILL)
         svc._proc.wait(10)
-        left = [p for p in children if not _wait_gone(p, 5.0)]
+        left = [p for p in children if not wait_gone(p, 5.0)]
         assert not left, f"processes outlived a killed API process: {left}"
     svc = ServiceProcess(env=env, viewer=True, timeout=120)
     with svc:
@@ -265,7 +246,7 @@ def test_a_killed_api_process_leaves_no_controller_and_sigterm_stops_both(env: d
         time.sleep(0.3)
     out = "".join(svc.output)
     assert code == 0, out
-    assert _wait_gone(pid, 5.0)
+    assert wait_gone(pid, 5.0)
     assert "task stopped, arm halted and holding" in out and "Traceback" not in out, out
     assert port_is_free(svc.port) and port_is_free(svc.viewer_port)
 
@@ -337,7 +318,7 @@ def test_a_full_pool_answers_429_with_retry_after_and_a_dead_worker_503_then_rec
         (pid,) = pool.pids()
 
         os.kill(pid, signal.SIGKILL)
-        assert _wait_gone(pid, 5.0)
+        assert wait_gone(pid, 5.0)
         answers = []
         deadline = time.monotonic() + 60.0
         while (not answers or answers[-1].status_code != 200) and time.monotonic() < deadline:

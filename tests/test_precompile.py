@@ -6,25 +6,12 @@ import logging
 import os
 import subprocess
 import sys
-import time
 
 import pytest
+from server_fixtures import process_alive, wait_gone
 
 from server import precompile, runtime
 from server.settings import Settings
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    # a zombie (exited, not yet reaped by a dead parent's init) counts as gone
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split()[2] != "Z"
-    except FileNotFoundError:
-        return False
 
 
 def test_a_cold_cache_starts_the_compiling_process_and_start_up_stops_it(tmp_path, monkeypatch, caplog):
@@ -34,7 +21,7 @@ def test_a_cold_cache_starts_the_compiling_process_and_start_up_stops_it(tmp_pat
         child = runtime._start_precompile(Settings(viewer_port=0))
         assert child is not None and child.poll() is None
         runtime._stop_precompile(child)
-    assert child.returncode is not None and not _alive(child.pid)
+    assert child.returncode is not None and not process_alive(child.pid)
     text = caplog.text
     assert f"compiling in a second process too (pid {child.pid})" in text
     assert "compiling process stopped" in text
@@ -60,10 +47,7 @@ def test_the_compiling_process_exits_with_its_parent(tmp_path):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
     pid = int(out.stdout.split()[0])
-    deadline = time.monotonic() + 10.0
-    while _alive(pid) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not _alive(pid), "the compiling process outlived its parent"
+    assert wait_gone(pid, 10.0), "the compiling process outlived its parent"
 
 
 @pytest.mark.parametrize("argv", [["--robot", "no-such-robot"]])
