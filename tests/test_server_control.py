@@ -139,3 +139,39 @@ def test_control_thread_runs_at_its_rate_and_stops(ur5e):
     assert 25 <= n <= 60
     time.sleep(0.05)
     assert len(calls) == n
+
+
+def test_a_world_that_raises_halts_the_arm_and_neither_thread_dies(ur5e, monkeypatch):
+    """An unexpected exception in the world (here: its snapshot) must not end the loop or the watchdog:
+    the arm is halted while it lasts and the loop ticks again once the world answers."""
+    calls = []
+
+    class Count:
+        def tick(self, now, q, snap):
+            calls.append(now)
+
+    arm, world = SimulatedArm(ur5e), World()
+    world.replace((make_obstacle("p", "sphere", [-0.8, -0.8, 1.5], radius=0.05),), feed_stamp=1.0)
+    loop = ControlLoop(arm, RobotState(ur5e), world, rate_hz=100, stale_after_s=10.0, controller=Count())
+    halts = []
+    real_halt = arm.halt
+    monkeypatch.setattr(arm, "halt", lambda: (halts.append(time.monotonic()), real_halt()))
+    loop.start()
+    try:
+        time.sleep(0.2)
+        real_snapshot = world.snapshot
+
+        def broken():
+            raise RuntimeError("world broken")
+
+        monkeypatch.setattr(world, "snapshot", broken)
+        time.sleep(0.3)
+        assert halts, "the watchdog did not halt the arm while the world raised"
+        monkeypatch.setattr(world, "snapshot", real_snapshot)
+        n = len(calls)
+        time.sleep(0.3)
+        assert loop._thread is not None and loop._thread.is_alive()
+        assert loop._watchdog is not None and loop._watchdog.is_alive()
+        assert len(calls) > n + 10  # ticking again
+    finally:
+        loop.stop()

@@ -250,18 +250,32 @@ class ControlLoop:
         return self._link_down
 
     def _watch(self) -> None:
-        """The feed watchdog: halt at the stale deadline, whatever the loop's thread is doing."""
+        """The feed watchdog: halt at the stale deadline, whatever the loop's thread is doing.
+
+        It survives anything: a check that raises halts the arm (its state is unknown) and the
+        watchdog carries on from the next period.
+        """
         while not self._stop.is_set():
-            deadline = self._stale_deadline()
-            now = time.monotonic()
-            if deadline is None or deadline > now:
-                self._stop.wait(self.period if deadline is None else min(self.period, deadline - now))
-                continue
-            with self._drive_lock:
-                age = self.world.snapshot().feed_age(time.monotonic())
-                if not self._stale and age is not None and age > self.stale_after_s:
-                    self._halt_stale(f"obstacle feed silent for {age:.3f} s", "arm halted by the watchdog")
-            self._wake.set()  # the loop tells the controller as soon as it is free
+            try:
+                self._watch_once()
+            except Exception:
+                log.exception("feed watchdog check failed; arm halted")
+                with self._drive_lock:
+                    self.driver.halt()
+                self._stop.wait(self.period)
+
+    def _watch_once(self) -> None:
+        """One watchdog step: wait for the stale deadline (at most a period), halt if the feed is stale by then."""
+        deadline = self._stale_deadline()
+        now = time.monotonic()
+        if deadline is None or deadline > now:
+            self._stop.wait(self.period if deadline is None else min(self.period, deadline - now))
+            return
+        with self._drive_lock:
+            age = self.world.snapshot().feed_age(time.monotonic())
+            if not self._stale and age is not None and age > self.stale_after_s:
+                self._halt_stale(f"obstacle feed silent for {age:.3f} s", "arm halted by the watchdog")
+        self._wake.set()  # the loop tells the controller as soon as it is free
 
     @staticmethod
     def _tell(controller: Controller | None, hook: str, *args: Any) -> None:
@@ -330,7 +344,10 @@ class ControlLoop:
             # world change (not sooner than min_period after this tick); an early tick
             # restarts the periodic schedule.
             wake_at = next_t
-            deadline = self._stale_deadline()
+            try:
+                deadline = self._stale_deadline()
+            except Exception:  # as the tick that failed: logged there; tick again at the period
+                deadline = None
             if deadline is not None and deadline < wake_at:
                 wake_at = deadline
             woke = self._wake.wait(max(0.0, wake_at - time.monotonic()))
