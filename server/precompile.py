@@ -21,9 +21,9 @@ import os
 import subprocess
 import sys
 import tempfile
-import threading
-import time
 from pathlib import Path
+
+from server.live.lifeline import exit_with_parent
 
 PRECOMPILE_STEP_DEG = 12.0  # coarse: built in about a second once its kernels are compiled
 PRECOMPILE_CELL_M = 0.02
@@ -52,20 +52,13 @@ def stop(child: subprocess.Popen, timeout_s: float = 5.0) -> int | None:
     return child.returncode
 
 
-def _exit_with_parent(parent: int) -> None:
-    """Exit (code 3) as soon as ``parent`` is no longer this process's parent: never an orphan compiler."""
-    while os.getppid() == parent:
-        time.sleep(0.2)
-    os._exit(3)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m server.precompile", description=__doc__)
     parser.add_argument("--robot", default="ur5e")
     parser.add_argument("--parent", type=int, default=None, help="exit when this process is gone")
     args = parser.parse_args(argv)
     if args.parent is not None:
-        threading.Thread(target=_exit_with_parent, args=(args.parent,), daemon=True).start()
+        exit_with_parent(args.parent)
     from planner import HybridPlanner, build_database, load_database, load_robot
 
     robot = load_robot(args.robot)

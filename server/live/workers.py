@@ -24,8 +24,6 @@ import logging
 import multiprocessing
 import os
 import signal
-import threading
-import time
 from collections.abc import Callable
 from concurrent.futures import Executor
 from multiprocessing.connection import Connection
@@ -36,6 +34,7 @@ from fastapi import Response
 from planner import GridSpec, HybridPlanner, load_database, load_robot
 from server.errors import INTERNAL_ERROR, PlanningBusy, RemoteError, error_body, status_for
 from server.live import oneshot
+from server.live.lifeline import exit_with_parent
 from server.live.pacing import PacedThreadPool
 
 log = logging.getLogger(__name__)
@@ -49,12 +48,6 @@ JOBS: dict[str, Callable[..., bytes]] = {
 _planner: HybridPlanner | None = None  # a worker process's own
 
 
-def _exit_with_parent(parent: int) -> None:
-    while os.getppid() == parent:
-        time.sleep(0.2)
-    os._exit(3)  # the API process is gone: a worker must not outlive it
-
-
 def _init_worker(robot: str, db_path: str, grid: GridSpec, warm_up: bool, parent: int, nice: int) -> None:
     """A worker process's start: its planner on the shared database file (the kernels from numba's cache).
 
@@ -63,7 +56,7 @@ def _init_worker(robot: str, db_path: str, grid: GridSpec, warm_up: bool, parent
     """
     global _planner
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a terminal's Ctrl-C is the API's to handle
-    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
+    exit_with_parent(parent)  # the API process gone: a worker must not outlive it
     if nice > 0:
         os.nice(nice)
     model = load_robot(robot)
