@@ -303,8 +303,8 @@ def _live_process(settings: Settings, db_path: Path, grid: GridSpec) -> dict[str
         "state": RemoteState(link),
         "operator": RemoteOperator(link),
         "driver": None,
-        "control": RemoteControl(link, settings.control_rate_hz),
-        "tasks": RemoteTasks(link, settings.min_safety_distance_m),
+        "control": RemoteControl(link),
+        "tasks": RemoteTasks(link),
         "replay": RemoteReplay(link),
         "controller": link,
     }

@@ -135,9 +135,8 @@ class RemoteTask:
 
 
 class RemoteTasks:
-    def __init__(self, link: ControllerLink, min_safety_distance_m: float):
+    def __init__(self, link: ControllerLink):
         self._link = link
-        self.min_safety_distance_m = min_safety_distance_m
 
     def start(self, goal: object, q_start: object | None = None, **options: Any) -> RemoteTask:
         goal = np.asarray(goal, dtype=float)
@@ -170,9 +169,8 @@ class RemoteTasks:
 
 
 class RemoteControl:
-    def __init__(self, link: ControllerLink, rate_hz: float):
+    def __init__(self, link: ControllerLink):
         self._link = link
-        self.period = 1.0 / rate_hz
 
     @property
     def feed_stale(self) -> bool:
